@@ -1,0 +1,168 @@
+"""Floor-line detection (the table edge the pile stands on).
+
+Method
+------
+1. Work on a copy downsampled to at most 640 px, Gaussian-smoothed; take the
+   vertical Sobel gradient.  In every column keep the 4 strongest local maxima
+   of |dI/dy| as candidate edge points.
+2. RANSAC for near-horizontal lines (|tilt| <= 15 deg) through the candidates;
+   a line's score is the number of columns it explains.  Up to 5 distinct
+   lines are extracted (inliers removed after each one).
+   Edge polarity is ignored: the wall/table edge and the pile/table contact
+   line are the same physical line and are fitted together.
+3. The floor is the *lowest* line that spans at least 25 % of the image width
+   (a rig cross-bar or hopper rim above it can be longer, but they are higher
+   in the frame).
+4. Refinement at full resolution: in every column supported by the line, the
+   sub-pixel (parabolic) peak of the gradient within a few pixels of the line;
+   a Huber-weighted least-squares fit gives ``y = a + b x``.
+
+The floor's angle ``atan(b)`` is the camera roll; the flank angles are measured
+relative to this line, which removes camera tilt.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .errors import FloorNotFoundError
+
+__all__ = ["FloorLine", "detect_floor"]
+
+
+@dataclass
+class FloorLine:
+    a: float  # y intercept at x = 0 (full-resolution pixels)
+    b: float  # slope dy/dx
+    n_support: int = 0
+
+    @property
+    def tilt_deg(self) -> float:
+        return float(np.degrees(np.arctan(self.b)))
+
+    def y_at(self, x):
+        return self.a + self.b * np.asarray(x, float)
+
+    def to_floor_frame(self, x, y):
+        """(u along the floor, v = height above the floor, positive upward)."""
+        n = np.hypot(1.0, self.b)
+        x = np.asarray(x, float)
+        dy = np.asarray(y, float) - self.a
+        u = (x + self.b * dy) / n
+        v = (self.b * x - dy) / n
+        return u, v
+
+    def from_floor_frame(self, u, v):
+        n = np.hypot(1.0, self.b)
+        u = np.asarray(u, float)
+        v = np.asarray(v, float)
+        x = (u + self.b * v) / n
+        y = self.a + (self.b * u - v) / n
+        return x, y
+
+
+def _ransac_lines(px, py, sg, width, rng, max_lines=5, tol=1.5, iters=500):
+    lines = []
+    alive = np.ones(len(px), bool)
+    tmax = np.tan(np.radians(15))
+    for _ in range(max_lines):
+        idx = np.flatnonzero(alive)
+        if len(idx) < 10:
+            break
+        best = None
+        i1 = rng.choice(idx, iters)
+        i2 = rng.choice(idx, iters)
+        for a, b in zip(i1, i2):
+            dx = px[b] - px[a]
+            if abs(dx) < width / 6:
+                continue
+            s = (py[b] - py[a]) / dx
+            if abs(s) > tmax:
+                continue
+            r = np.abs(py[idx] - (py[a] + s * (px[idx] - px[a])))
+            inl = idx[r < tol]
+            score = len(np.unique(px[inl]))
+            if best is None or score > best[0]:
+                best = (score, inl)
+        if best is None or best[0] < 8:
+            break
+        score, inl = best
+        A = np.c_[np.ones(len(inl)), px[inl]]
+        coef = np.linalg.lstsq(A, py[inl], rcond=None)[0]
+        lines.append((score, coef[0], coef[1], sg[inl[0]], px[inl]))
+        # remove everything near this line (both polarities)
+        r = np.abs(py - (coef[0] + coef[1] * px))
+        alive &= r > 2 * tol
+    return lines
+
+
+def detect_floor(gray: np.ndarray, seed: int = 0) -> FloorLine:
+    """Detect the floor line in a grey image (uint8 or float)."""
+    g = np.asarray(gray, np.float32)
+    H, W = g.shape
+    s = min(1.0, 640.0 / max(H, W))
+    small = cv2.resize(g, (max(1, round(W * s)), max(1, round(H * s))), interpolation=cv2.INTER_AREA) if s < 1 else g
+    small = cv2.GaussianBlur(small, (0, 0), 1.2)
+    gy = cv2.Sobel(small, cv2.CV_32F, 0, 1, ksize=3)
+    a = np.abs(gy)
+    h, w = a.shape
+    thr = max(8.0, 4.0 * float(np.median(a)))
+    pk = np.zeros_like(a, bool)
+    pk[1:-1] = (a[1:-1] >= a[:-2]) & (a[1:-1] > a[2:]) & (a[1:-1] > thr)
+    pk[: max(2, h // 50)] = False
+    am = np.where(pk, a, 0)
+    k = 4
+    top = np.argpartition(-am, k, axis=0)[:k]  # rows of the k strongest per column
+    cols = np.broadcast_to(np.arange(w), top.shape)
+    val = am[top, cols]
+    ok = val > 0
+    py = top[ok].astype(float)
+    px = cols[ok].astype(float)
+    sg = np.sign(gy[top[ok], cols[ok]])
+    if len(px) < 10:
+        raise FloorNotFoundError("no floor line found: the image has no horizontal edge")
+    rng = np.random.default_rng(seed)
+    lines = _ransac_lines(px, py, sg, w, rng)
+    cand = [L for L in lines if L[0] >= 0.25 * w]
+    if not cand:
+        raise FloorNotFoundError("no floor line found: no horizontal edge spans 25% of the image width")
+    # lowest line = largest y at the image centre
+    score, a0, b0, sgn, xs = max(cand, key=lambda L: L[1] + L[2] * w / 2)
+    # full-resolution refinement
+    gf = cv2.GaussianBlur(g, (0, 0), 1.0)
+    a_full, b_full = a0 / s, b0
+    xs_full = np.unique(np.clip(np.round(np.repeat(xs / s, int(np.ceil(1 / s))) + np.tile(np.arange(int(np.ceil(1 / s))), len(xs))), 0, W - 1).astype(int))
+    rad = int(np.ceil(2.0 / s)) + 2
+    yc = np.round(a_full + b_full * xs_full).astype(int)
+    offs = np.arange(-rad, rad + 1)
+    rows = yc[:, None] + offs[None, :]
+    valid = (rows >= 1).all(1) & (rows < H - 1).all(1)
+    xs_full, rows, yc = xs_full[valid], rows[valid], yc[valid]
+    if len(xs_full) < 10:
+        raise FloorNotFoundError("no floor line found: edge too close to the image border")
+    gyf = np.abs(gf[rows + 1, xs_full[:, None]] - gf[rows - 1, xs_full[:, None]]) * 0.5
+    j = np.argmax(gyf, axis=1)
+    j = np.clip(j, 1, len(offs) - 2)
+    ii = np.arange(len(j))
+    y0, y1, y2 = gyf[ii, j - 1], gyf[ii, j], gyf[ii, j + 1]
+    den = y0 - 2 * y1 + y2
+    d = np.where(np.abs(den) > 1e-9, 0.5 * (y0 - y2) / np.where(den == 0, 1, den), 0.0)
+    good = (y1 > 0.5 * np.median(y1)) & (np.abs(d) <= 1)
+    X = xs_full[good].astype(float)
+    Y = rows[ii, j][good] + d[good]
+    if len(X) < 10:
+        raise FloorNotFoundError("no floor line found: edge too weak at full resolution")
+    # Huber IRLS
+    wts = np.ones(len(X))
+    coef = np.array([a_full, b_full])
+    for _ in range(8):
+        A = np.c_[np.ones(len(X)), X] * wts[:, None]
+        coef = np.linalg.lstsq(A, Y * wts, rcond=None)[0]
+        r = Y - (coef[0] + coef[1] * X)
+        sc = max(1.4826 * np.median(np.abs(r)), 0.1)
+        u = np.abs(r) / (1.345 * sc)
+        wts = np.sqrt(np.where(u <= 1, 1.0, 1.0 / np.maximum(u, 1e-9)))
+    return FloorLine(float(coef[0]), float(coef[1]), int(len(X)))

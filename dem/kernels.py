@@ -1,0 +1,348 @@
+"""The compiled time-step loop: pair forces, per-particle gather with walls, velocity Verlet.
+
+Determinism: every pair writes its own slot of ``pair_out``; each particle then sums its pairs
+in a fixed order (pairs where it is i, then pairs where it is j, by pair index) and its wall
+contacts in candidate order. No floating-point sum depends on how the threads split the work,
+so results are bitwise identical for any thread count.
+
+Integration (velocity Verlet, as LIGGGHTS ``nve/sphere``): half kick v += F dt/(2m), drift
+x += v dt, forces at the new positions from the half-step velocities, half kick.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from .contact import contact_force
+from .geometry import TRIANGLE, primitive_distance, transform_primitive
+
+STATUS_DONE = 0
+STATUS_REBUILD = 1
+STATUS_NONFINITE = 2
+
+#: pair_out columns: force on i (0:3), torque on i (3:6), torque on j (6:9)
+#: cand_out columns: force on the wall (0:3), torque on the wall's tool about its reference (3:6)
+
+
+@njit(cache=True, parallel=True)
+def pair_forces(pos, vel, omg, rad, mass, mat, pair_i, pair_j, hist, bond_state, bond_ref,
+                table, dt, out, broken):
+    """Forces of every listed pair into ``out``; ``broken[p]`` = 1 when a bond broke."""
+    npairs = pair_i.shape[0]
+    for p in prange(npairs):
+        i = pair_i[p]
+        j = pair_j[p]
+        dx = pos[i, 0] - pos[j, 0]
+        dy = pos[i, 1] - pos[j, 1]
+        dz = pos[i, 2] - pos[j, 2]
+        d2 = dx * dx + dy * dy + dz * dz
+        rsum = rad[i] + rad[j]
+        has_bonds = bond_state.shape[0] > 0
+        intact = has_bonds and bond_state[p] == 1
+        if has_bonds:
+            broken[p] = 0
+        if d2 >= rsum * rsum and not intact:
+            for k in range(6):
+                hist[p, k] = 0.0
+            for k in range(9):
+                out[p, k] = 0.0
+            continue
+        d = math.sqrt(d2)
+        nx = dx / d
+        ny = dy / d
+        nz = dz / d
+        delta = rsum - d
+        li = rad[i] - 0.5 * delta
+        lj = rad[j] - 0.5 * delta
+        # omega x n for both particles; contact point is x_i - li n and x_j + lj n
+        cix = omg[i, 1] * nz - omg[i, 2] * ny
+        ciy = omg[i, 2] * nx - omg[i, 0] * nz
+        ciz = omg[i, 0] * ny - omg[i, 1] * nx
+        cjx = omg[j, 1] * nz - omg[j, 2] * ny
+        cjy = omg[j, 2] * nx - omg[j, 0] * nz
+        cjz = omg[j, 0] * ny - omg[j, 1] * nx
+        vx = vel[i, 0] - li * cix - vel[j, 0] - lj * cjx
+        vy = vel[i, 1] - li * ciy - vel[j, 1] - lj * cjy
+        vz = vel[i, 2] - li * ciz - vel[j, 2] - lj * cjz
+        wx = omg[i, 0] - omg[j, 0]
+        wy = omg[i, 1] - omg[j, 1]
+        wz = omg[i, 2] - omg[j, 2]
+        r_eff = rad[i] * rad[j] / rsum
+        m_eff = mass[i] * mass[j] / (mass[i] + mass[j])
+        fn, ftx, fty, ftz, mrx, mry, mrz, b = contact_force(
+            table[mat[i], mat[j]], delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, r_eff, m_eff, dt,
+            hist, p, bond_state, bond_ref)
+        if has_bonds:
+            broken[p] = b
+        out[p, 0] = fn * nx + ftx
+        out[p, 1] = fn * ny + fty
+        out[p, 2] = fn * nz + ftz
+        # torque on i from the tangential force at -li n: (-li n) x Ft
+        tix = -li * (ny * ftz - nz * fty)
+        tiy = -li * (nz * ftx - nx * ftz)
+        tiz = -li * (nx * fty - ny * ftx)
+        ratio = lj / li
+        out[p, 3] = tix + mrx
+        out[p, 4] = tiy + mry
+        out[p, 5] = tiz + mrz
+        out[p, 6] = ratio * tix - mrx
+        out[p, 7] = ratio * tiy - mry
+        out[p, 8] = ratio * tiz - mrz
+
+
+@njit(cache=True)
+def _mesh_duplicate(i, c, cand_start, cand_prim, ptypes, world, prim_group, prim_active, rad,
+                    pos, cpx, cpy, cpz, dist_c, tol):
+    """True when candidate c's contact point lies on a closer (or equally close, lower index)
+    triangle of the same mesh already touching particle i: one contact per touched point."""
+    k = cand_prim[c]
+    g = prim_group[k]
+    for c2 in range(cand_start[i], cand_start[i + 1]):
+        if c2 == c:
+            continue
+        k2 = cand_prim[c2]
+        if prim_group[k2] != g or prim_active[k2] == 0:
+            continue
+        d2, _, _, _, _ = primitive_distance(ptypes[k2], world[k2], pos[i, 0], pos[i, 1], pos[i, 2])
+        if d2 >= rad[i]:
+            continue
+        if not (d2 < dist_c - tol or (abs(d2 - dist_c) <= tol and k2 < k)):
+            continue
+        dcp, _, _, _, _ = primitive_distance(TRIANGLE, world[k2], cpx, cpy, cpz)
+        if dcp <= tol:
+            return True
+    return False
+
+
+@njit(cache=True, parallel=True)
+def gather_forces(pos, vel, omg, rad, mass, mat, force, torque, gravity, local_damping,
+                  pair_start, jstart, jlist, pair_out,
+                  cand_start, cand_prim, cand_hist, cand_out, ptypes, world, prim_mat,
+                  prim_owner, prim_group, prim_active, tool_x, tool_v, tool_w, table, dt):
+    """Total force and torque on every particle: gravity, pairs, walls, optional local damping."""
+    n = pos.shape[0]
+    empty_b = np.zeros(0, dtype=np.int8)
+    empty_r = np.zeros(0)
+    for i in prange(n):
+        fx = mass[i] * gravity[0]
+        fy = mass[i] * gravity[1]
+        fz = mass[i] * gravity[2]
+        tx = 0.0
+        ty = 0.0
+        tz = 0.0
+        for p in range(pair_start[i], pair_start[i + 1]):
+            fx += pair_out[p, 0]
+            fy += pair_out[p, 1]
+            fz += pair_out[p, 2]
+            tx += pair_out[p, 3]
+            ty += pair_out[p, 4]
+            tz += pair_out[p, 5]
+        for q in range(jstart[i], jstart[i + 1]):
+            p = jlist[q]
+            fx -= pair_out[p, 0]
+            fy -= pair_out[p, 1]
+            fz -= pair_out[p, 2]
+            tx += pair_out[p, 6]
+            ty += pair_out[p, 7]
+            tz += pair_out[p, 8]
+        for c in range(cand_start[i], cand_start[i + 1]):
+            k = cand_prim[c]
+            for a in range(6):
+                cand_out[c, a] = 0.0
+            if prim_active[k] == 0:
+                for a in range(6):
+                    cand_hist[c, a] = 0.0
+                continue
+            dist, nx, ny, nz, feature = primitive_distance(ptypes[k], world[k],
+                                                           pos[i, 0], pos[i, 1], pos[i, 2])
+            delta = rad[i] - dist
+            if delta <= 0.0 or delta >= 2.0 * rad[i]:
+                for a in range(6):
+                    cand_hist[c, a] = 0.0
+                continue
+            cpx = pos[i, 0] - dist * nx
+            cpy = pos[i, 1] - dist * ny
+            cpz = pos[i, 2] - dist * nz
+            if prim_group[k] >= 0:
+                if _mesh_duplicate(i, c, cand_start, cand_prim, ptypes, world, prim_group,
+                                   prim_active, rad, pos, cpx, cpy, cpz, dist, 1e-9 + 1e-6 * rad[i]):
+                    for a in range(6):
+                        cand_hist[c, a] = 0.0
+                    continue
+            li = dist
+            t = prim_owner[k]
+            wvx = 0.0
+            wvy = 0.0
+            wvz = 0.0
+            wwx = 0.0
+            wwy = 0.0
+            wwz = 0.0
+            rx = 0.0
+            ry = 0.0
+            rz = 0.0
+            if t >= 0:
+                rx = cpx - tool_x[t, 0]
+                ry = cpy - tool_x[t, 1]
+                rz = cpz - tool_x[t, 2]
+                wwx = tool_w[t, 0]
+                wwy = tool_w[t, 1]
+                wwz = tool_w[t, 2]
+                wvx = tool_v[t, 0] + wwy * rz - wwz * ry
+                wvy = tool_v[t, 1] + wwz * rx - wwx * rz
+                wvz = tool_v[t, 2] + wwx * ry - wwy * rx
+            cix = omg[i, 1] * nz - omg[i, 2] * ny
+            ciy = omg[i, 2] * nx - omg[i, 0] * nz
+            ciz = omg[i, 0] * ny - omg[i, 1] * nx
+            vx = vel[i, 0] - li * cix - wvx
+            vy = vel[i, 1] - li * ciy - wvy
+            vz = vel[i, 2] - li * ciz - wvz
+            fn, ftx, fty, ftz, mrx, mry, mrz, _b = contact_force(
+                table[mat[i], prim_mat[k]], delta, nx, ny, nz, vx, vy, vz,
+                omg[i, 0] - wwx, omg[i, 1] - wwy, omg[i, 2] - wwz, rad[i], mass[i], dt,
+                cand_hist, c, empty_b, empty_r)
+            cfx = fn * nx + ftx
+            cfy = fn * ny + fty
+            cfz = fn * nz + ftz
+            fx += cfx
+            fy += cfy
+            fz += cfz
+            tx += -li * (ny * ftz - nz * fty) + mrx
+            ty += -li * (nz * ftx - nx * ftz) + mry
+            tz += -li * (nx * fty - ny * ftx) + mrz
+            cand_out[c, 0] = -cfx
+            cand_out[c, 1] = -cfy
+            cand_out[c, 2] = -cfz
+            # torque on the tool about its reference point: r x (-F) - M_r
+            cand_out[c, 3] = -(ry * cfz - rz * cfy) - mrx
+            cand_out[c, 4] = -(rz * cfx - rx * cfz) - mry
+            cand_out[c, 5] = -(rx * cfy - ry * cfx) - mrz
+        if local_damping > 0.0:
+            fx -= local_damping * abs(fx) * np.sign(vel[i, 0])
+            fy -= local_damping * abs(fy) * np.sign(vel[i, 1])
+            fz -= local_damping * abs(fz) * np.sign(vel[i, 2])
+            tx -= local_damping * abs(tx) * np.sign(omg[i, 0])
+            ty -= local_damping * abs(ty) * np.sign(omg[i, 1])
+            tz -= local_damping * abs(tz) * np.sign(omg[i, 2])
+        force[i, 0] = fx
+        force[i, 1] = fy
+        force[i, 2] = fz
+        torque[i, 0] = tx
+        torque[i, 1] = ty
+        torque[i, 2] = tz
+
+
+@njit(cache=True, parallel=True)
+def kick(vel, omg, force, torque, inv_mass, inv_inertia, half_dt):
+    for i in prange(vel.shape[0]):
+        a = half_dt * inv_mass[i]
+        b = half_dt * inv_inertia[i]
+        for k in range(3):
+            vel[i, k] += a * force[i, k]
+            omg[i, k] += b * torque[i, k]
+
+
+@njit(cache=True, parallel=True)
+def drift(pos, vel, dt, pos_ref, disp2):
+    """x += v dt; disp2[i] = squared displacement since the last rebuild."""
+    for i in prange(pos.shape[0]):
+        s = 0.0
+        for k in range(3):
+            pos[i, k] += vel[i, k] * dt
+            d = pos[i, k] - pos_ref[i, k]
+            s += d * d
+        disp2[i] = s
+
+
+@njit(cache=True)
+def first_exceeding(disp2, limit2):
+    """Index of the first particle whose displacement exceeds the limit or is not finite, or -1."""
+    for i in range(disp2.shape[0]):
+        if not (disp2[i] <= limit2):
+            return i
+    return -1
+
+
+@njit(cache=True)
+def update_tool_primitives(ptypes, body, world, prim_owner, tool_R, tool_x):
+    for k in range(ptypes.shape[0]):
+        t = prim_owner[k]
+        if t >= 0:
+            transform_primitive(ptypes[k], body[k], tool_R[t], tool_x[t], world[k])
+
+
+@njit(cache=True)
+def accumulate_tool_loads(tool_cands, cand_prim, prim_owner, cand_out, last, total):
+    """Sum wall-contact loads per tool in candidate order; ``last`` (T,6) is overwritten."""
+    last[:, :] = 0.0
+    for q in range(tool_cands.shape[0]):
+        c = tool_cands[q]
+        t = prim_owner[cand_prim[c]]
+        for a in range(6):
+            last[t, a] += cand_out[c, a]
+    for t in range(last.shape[0]):
+        for a in range(6):
+            total[t, a] += last[t, a]
+
+
+@njit(cache=True)
+def prime_forces(state, pairs, cands, prims, tools, table, params, counters):
+    """Forces and torques at the current positions without a step (dt = 0: no history change)."""
+    pos, vel, omg, force, torque, rad, mass, inv_mass, inv_inertia, mat, pos_ref, disp2 = state
+    pair_start, pair_i, pair_j, jstart, jlist, hist, bond_state, bond_ref, pair_out, broken = pairs
+    cand_start, cand_prim, cand_hist, cand_out, tool_cands = cands
+    ptypes, body, world, prim_mat, prim_owner, prim_group, prim_active = prims
+    tool_R, tool_x, tool_v, tool_w, tool_disp, tool_last, tool_total = tools
+    update_tool_primitives(ptypes, body, world, prim_owner, tool_R[0], tool_x[0])
+    pair_forces(pos, vel, omg, rad, mass, mat, pair_i, pair_j, hist, bond_state, bond_ref,
+                table, 0.0, pair_out, broken)
+    gather_forces(pos, vel, omg, rad, mass, mat, force, torque, params[0:3], params[3],
+                  pair_start, jstart, jlist, pair_out, cand_start, cand_prim, cand_hist,
+                  cand_out, ptypes, world, prim_mat, prim_owner, prim_group, prim_active,
+                  tool_x[0], tool_v[0], tool_w[0], table, 0.0)
+    for p in range(broken.shape[0]):
+        counters[0] += broken[p]
+
+
+@njit(cache=True)
+def advance(nsteps, resume_after_rebuild, dt, state, pairs, cands, prims, tools, table, params,
+            counters):
+    """Run up to ``nsteps`` steps; stop early when the neighbour lists must be rebuilt.
+
+    Returns (steps_completed, status, particle). After STATUS_REBUILD the current step has
+    already drifted; rebuild, then call again with ``resume_after_rebuild=True``.
+    """
+    pos, vel, omg, force, torque, rad, mass, inv_mass, inv_inertia, mat, pos_ref, disp2 = state
+    pair_start, pair_i, pair_j, jstart, jlist, hist, bond_state, bond_ref, pair_out, broken = pairs
+    cand_start, cand_prim, cand_hist, cand_out, tool_cands = cands
+    ptypes, body, world, prim_mat, prim_owner, prim_group, prim_active = prims
+    tool_R, tool_x, tool_v, tool_w, tool_disp, tool_last, tool_total = tools
+    gravity = params[0:3]
+    local_damping = params[3]
+    half_skin2 = params[4]
+    half_skin = math.sqrt(half_skin2)
+    for s in range(nsteps):
+        if not (s == 0 and resume_after_rebuild):
+            kick(vel, omg, force, torque, inv_mass, inv_inertia, 0.5 * dt)
+            drift(pos, vel, dt, pos_ref, disp2)
+            bad = first_exceeding(disp2, half_skin2)
+            if bad >= 0:
+                if not math.isfinite(disp2[bad]):
+                    return s, STATUS_NONFINITE, bad
+                return s, STATUS_REBUILD, bad
+            if tool_disp[s] > half_skin:
+                return s, STATUS_REBUILD, -1
+        update_tool_primitives(ptypes, body, world, prim_owner, tool_R[s], tool_x[s])
+        pair_forces(pos, vel, omg, rad, mass, mat, pair_i, pair_j, hist, bond_state, bond_ref,
+                    table, dt, pair_out, broken)
+        gather_forces(pos, vel, omg, rad, mass, mat, force, torque, gravity, local_damping,
+                      pair_start, jstart, jlist, pair_out, cand_start, cand_prim, cand_hist,
+                      cand_out, ptypes, world, prim_mat, prim_owner, prim_group, prim_active,
+                      tool_x[s], tool_v[s], tool_w[s], table, dt)
+        kick(vel, omg, force, torque, inv_mass, inv_inertia, 0.5 * dt)
+        for p in range(broken.shape[0]):
+            counters[0] += broken[p]
+        if tool_cands.shape[0] > 0 or tool_last.shape[0] > 0:
+            accumulate_tool_loads(tool_cands, cand_prim, prim_owner, cand_out, tool_last, tool_total)
+    return nsteps, STATUS_DONE, -1

@@ -1,0 +1,577 @@
+"""The solver facade: particles, materials, walls, tools, bonds, time stepping and records.
+
+Typical use (SI units throughout)::
+
+    sim = Simulation(domain_lo=(-0.1, -0.1, 0.0), domain_hi=(0.1, 0.1, 0.3))
+    glass = sim.add_material(Material("glass", density=2500, youngs=5e6, poisson=0.3))
+    steel = sim.add_material(Material("steel", rigid=True, youngs=2e11, poisson=0.3))
+    sim.set_contact(glass, glass, ContactLaw("hertz", restitution=0.3, friction=0.5))
+    sim.set_contact(glass, steel, ContactLaw("hertz", restitution=0.3, friction=0.5))
+    sim.walls.add(geometry.PLANE, geometry.plane_row((0, 0, 0), (0, 0, 1)), steel)
+    sim.add_particles(positions, radii, glass)
+    sim.run(0.5)
+
+The time step is derived from the stiffest contact and the smallest particle (see
+:meth:`Simulation.stable_time_step`) unless given; a step above the stability limit is refused.
+"""
+from __future__ import annotations
+
+import math
+import time as _time
+
+import numba
+import numpy as np
+import pandas as pd
+
+from . import geometry as geo
+from .contact import BOND_BROKEN, BOND_INTACT
+from .errors import SimulationError, require_finite_array, require_nonnegative, require_positive
+from .kernels import STATUS_NONFINITE, STATUS_REBUILD, advance, prime_forces
+from .kinematics import PrescribedMotion
+from .materials import (COL_DEFINED, COL_KN, COL_MODEL, MODEL_LINEAR, ContactLaw, Material,
+                        pair_table, rayleigh_time)
+from .neighbors import CellGrid, bin_particles, half_pair_list, match_sorted_keys, transpose_pairs
+from .walls import PrimitiveTable, wall_candidates
+
+#: default fraction of the stability limit used when no time step is given
+DEFAULT_SAFETY = 0.2
+#: a Hertz time step may not exceed this fraction of the Rayleigh time of the smallest particle
+HERTZ_LIMIT_FRACTION_OF_RAYLEIGH = 0.3
+#: initial overlaps above this fraction of the smaller radius are refused
+INITIAL_OVERLAP_TOLERANCE = 0.05
+#: below this many particles the kernels run on one thread
+SMALL_SYSTEM = 4000
+
+
+class Tool:
+    """A rigid tool: primitives in its body frame, moved by a :class:`PrescribedMotion`.
+
+    The body frame's origin is the tool's reference point; loads are reported as the force on
+    the tool (N) and the torque about the reference point (N m), world frame.
+    """
+
+    def __init__(self, name: str, motion: PrescribedMotion, index: int):
+        self.name = name
+        self.motion = motion
+        self.index = index
+        self.primitives: list[int] = []
+        self.bound_radius = 0.0
+
+
+class Simulation:
+    """A DEM simulation of spheres. See the module docstring."""
+
+    def __init__(self, domain_lo, domain_hi, gravity=(0.0, 0.0, -9.81), skin: float | None = None,
+                 dt: float | None = None, local_damping: float = 0.0, record_every: int = 100,
+                 seed: int = 0, threads: int | None = None):
+        self.domain_lo = require_finite_array("domain_lo", domain_lo)
+        self.domain_hi = require_finite_array("domain_hi", domain_hi)
+        if self.domain_lo.shape != (3,) or self.domain_hi.shape != (3,) or np.any(
+                self.domain_hi <= self.domain_lo):
+            raise ValueError("domain_hi must exceed domain_lo on every axis (m)")
+        self.gravity = require_finite_array("gravity", gravity)
+        self.local_damping = float(local_damping)
+        if not 0.0 <= self.local_damping < 1.0:
+            raise ValueError(f"local_damping must be in [0, 1), got {local_damping}")
+        self._skin_request = None if skin is None else require_positive("skin", skin, "m")
+        self._dt_request = None if dt is None else require_positive("dt", dt, "s")
+        self.record_every = int(record_every)
+        if self.record_every < 1:
+            raise ValueError(f"record_every must be an integer >= 1, got {record_every}")
+        self.rng = np.random.default_rng(seed)
+        self.threads = threads
+        self.materials: list[Material] = []
+        self.laws: dict[tuple[int, int], ContactLaw] = {}
+        self.walls = PrimitiveTable()
+        self.tools: list[Tool] = []
+        n = 0
+        self.pos = np.zeros((n, 3))
+        self.vel = np.zeros((n, 3))
+        self.omg = np.zeros((n, 3))
+        self.force = np.zeros((n, 3))
+        self.torque = np.zeros((n, 3))
+        self.rad = np.zeros(n)
+        self.mass = np.zeros(n)
+        self.mat = np.zeros(n, dtype=np.int64)
+        self.ids = np.zeros(n, dtype=np.int64)
+        self.next_id = 0
+        self.time = 0.0
+        self.step = 0
+        self.removed = 0
+        self.removed_mass = 0.0
+        self.bonds_broken = 0
+        self.bonds_lost_by_separation = 0
+        self.rebuilds = 0
+        self.records: list[dict] = []
+        self._empty_lists()
+        self._ready = False
+        self._forces_valid = False
+
+    # ------------------------------------------------------------------ set-up
+    def add_material(self, material: Material) -> int:
+        self.materials.append(material)
+        self._ready = False
+        return len(self.materials) - 1
+
+    def set_contact(self, a: int, b: int, law: ContactLaw) -> None:
+        for name, m in (("a", a), ("b", b)):
+            if not 0 <= m < len(self.materials):
+                raise ValueError(f"material id {name} must be in [0, {len(self.materials) - 1}], got {m}")
+        self.laws[(a, b)] = law
+        self._ready = False
+
+    def add_particles(self, positions, radii, material: int, velocities=None, omegas=None,
+                      check_overlap: bool = True) -> np.ndarray:
+        """Add spheres (positions (n,3) m, radii (n,) m). Returns their ids."""
+        x = require_finite_array("positions", positions, (3,))
+        r = np.broadcast_to(require_finite_array("radii", radii), (x.shape[0],)).astype(np.float64)
+        if np.any(r <= 0):
+            raise ValueError("radii must be > 0 m")
+        if not 0 <= material < len(self.materials) or self.materials[material].rigid:
+            raise ValueError(f"material must be the id of a non-rigid material, got {material}")
+        m = self.materials[material]
+        v = np.zeros_like(x) if velocities is None else require_finite_array("velocities", velocities, (3,))
+        w = np.zeros_like(x) if omegas is None else require_finite_array("omegas", omegas, (3,))
+        if v.shape != x.shape or w.shape != x.shape:
+            raise ValueError("velocities and omegas must match positions in shape")
+        if np.any(x < self.domain_lo) or np.any(x > self.domain_hi):
+            raise ValueError("positions must lie inside the domain box [domain_lo, domain_hi]")
+        k = x.shape[0]
+        ids = np.arange(self.next_id, self.next_id + k)
+        self.next_id += k
+        self.pos = np.concatenate([self.pos, x])
+        self.vel = np.concatenate([self.vel, v])
+        self.omg = np.concatenate([self.omg, w])
+        self.force = np.concatenate([self.force, np.zeros((k, 3))])
+        self.torque = np.concatenate([self.torque, np.zeros((k, 3))])
+        self.rad = np.concatenate([self.rad, r])
+        self.mass = np.concatenate([self.mass, m.density * 4.0 / 3.0 * math.pi * r**3])
+        self.mat = np.concatenate([self.mat, np.full(k, material, dtype=np.int64)])
+        self.ids = np.concatenate([self.ids, ids])
+        self._ready = False
+        self._forces_valid = False
+        if check_overlap and self.n_particles > 1:
+            self._check_initial_overlaps()
+        return ids
+
+    def add_tool(self, name: str, motion: PrescribedMotion) -> Tool:
+        tool = Tool(name, motion, len(self.tools))
+        self.tools.append(tool)
+        self._ready = False
+        return tool
+
+    def add_tool_primitive(self, tool: Tool, ptype: int, rows, material: int,
+                           mesh: bool = False) -> np.ndarray:
+        """Primitives in the tool's body frame (origin = reference point)."""
+        if mesh:
+            idx = self.walls.add(ptype, rows, material, tool.index, self.walls.new_group())
+        else:
+            idx = self.walls.add(ptype, rows, material, tool.index)
+        tool.primitives.extend(idx.tolist())
+        for k in idx:
+            lo = np.array(geo.primitive_aabb(int(self.walls.ptypes[k]), self.walls.body[k]))
+            tool.bound_radius = max(tool.bound_radius, float(np.max(np.abs(lo))) * math.sqrt(3))
+        self._ready = False
+        return idx
+
+    def set_walls_active(self, indices, active: bool) -> None:
+        """Switch primitives on or off (e.g. remove a hopper's bottom plate at t = 0)."""
+        self.walls.active[np.asarray(indices, dtype=np.int64)] = 1 if active else 0
+        if self._ready:
+            self._rebuild()
+
+    @property
+    def n_particles(self) -> int:
+        return int(self.pos.shape[0])
+
+    # ------------------------------------------------------------------ time step
+    def stable_time_step(self) -> float:
+        """Stability limit (s) of the explicit integration for the current particles and laws.
+
+        Linear contacts: sqrt(m_min / k_max) (PFC's critical step: the smallest particle on the
+        stiffest spring; ~0.7 of the single-contact Verlet bound 2 sqrt(m*/k)). Hertz contacts:
+        0.3 x the Rayleigh time of the smallest particle of each Hertz material.
+        """
+        if self.n_particles == 0:
+            raise ValueError("add particles before asking for the time step")
+        table = self.table
+        limit = math.inf
+        for mi in np.unique(self.mat):
+            sel = self.mat == mi
+            m_min = float(self.mass[sel].min())
+            r_min = float(self.rad[sel].min())
+            for mj in range(len(self.materials)):
+                row = table[mi, mj]
+                if row[COL_DEFINED] == 0:
+                    continue
+                if row[COL_MODEL] == MODEL_LINEAR:
+                    k = max(row[COL_KN], row[2])
+                    limit = min(limit, math.sqrt(m_min / k))
+                else:
+                    mat = self.materials[int(mi)]
+                    limit = min(limit, HERTZ_LIMIT_FRACTION_OF_RAYLEIGH * rayleigh_time(mat, r_min))
+        if not math.isfinite(limit):
+            raise ValueError("no contact law defined for the particle materials")
+        return limit
+
+    @property
+    def table(self) -> np.ndarray:
+        return pair_table(self.materials, self.laws)
+
+    # ------------------------------------------------------------------ preparation
+    def _check_initial_overlaps(self) -> None:
+        grid = CellGrid(self.domain_lo, self.domain_hi, 2.0 * self.rad.max())
+        cell_of, cell_start, order = bin_particles(self.pos, self.domain_lo, grid.cell_size, grid.dims)
+        start, pj = half_pair_list(self.pos, self.rad, 0.0, cell_of, cell_start, order, grid.dims)
+        if pj.size == 0:
+            return
+        pi = np.repeat(np.arange(self.n_particles), np.diff(start))
+        d = np.linalg.norm(self.pos[pi] - self.pos[pj], axis=1)
+        rel = (self.rad[pi] + self.rad[pj] - d) / np.minimum(self.rad[pi], self.rad[pj])
+        worst = int(np.argmax(rel))
+        if rel[worst] > INITIAL_OVERLAP_TOLERANCE:
+            raise ValueError(
+                f"initial overlap between particles {self.ids[pi[worst]]} and {self.ids[pj[worst]]} "
+                f"is {rel[worst]:.3g} of the smaller radius; allowed range [0, {INITIAL_OVERLAP_TOLERANCE}]")
+
+    def _check_laws(self, table: np.ndarray) -> None:
+        used = set(np.unique(self.mat).tolist())
+        wall_mats = set(np.unique(self.walls.material).tolist())
+        for a in used:
+            for b in used | wall_mats:
+                if table[a, b, COL_DEFINED] == 0:
+                    raise ValueError(f"no contact law set for materials {self.materials[a].name!r} "
+                                     f"and {self.materials[b].name!r} (use set_contact)")
+
+    def prepare(self) -> None:
+        """Freeze the set-up: tables, time step, skin, neighbour lists. Called by :meth:`run`."""
+        if self.n_particles == 0:
+            raise ValueError("the simulation has no particles")
+        self._table = self.table
+        self._check_laws(self._table)
+        limit = self.stable_time_step()
+        if self._dt_request is not None:
+            if self._dt_request > limit:
+                raise ValueError(f"dt must be <= the stability limit {limit:.4g} s, got {self._dt_request:.4g} s")
+            self.dt = self._dt_request
+        else:
+            self.dt = DEFAULT_SAFETY * limit
+        self.dt_limit = limit
+        r_max = float(self.rad.max())
+        self.skin = self._skin_request if self._skin_request is not None else 0.4 * r_max
+        self.grid = CellGrid(self.domain_lo, self.domain_hi, 2.0 * r_max + self.skin)
+        self._rebuild()
+        self._forces_valid = False
+        self._ready = True
+
+    def _empty_lists(self) -> None:
+        self.pair_i = np.zeros(0, dtype=np.int32)
+        self.pair_j = np.zeros(0, dtype=np.int32)
+        self.pair_hist = np.zeros((0, 6))
+        self.bond_state = np.zeros(0, dtype=np.int8)
+        self.bond_ref = np.zeros(0)
+        self.cand_p = np.zeros(0, dtype=np.int64)
+        self.cand_k = np.zeros(0, dtype=np.int64)
+        self.cand_hist = np.zeros((0, 6))
+        self.has_bonds = False
+
+    # ------------------------------------------------------------------ rebuild
+    def _remove_escaped(self) -> None:
+        bad = ~np.all(np.isfinite(self.pos), axis=1)
+        if np.any(bad):
+            i = int(np.flatnonzero(bad)[0])
+            raise SimulationError(self._nonfinite_message(i))
+        out = np.any(self.pos < self.domain_lo, axis=1) | np.any(self.pos > self.domain_hi, axis=1)
+        if np.any(out):
+            self._delete_particles(np.flatnonzero(out))
+
+    def _delete_particles(self, idx: np.ndarray) -> None:
+        keep = np.ones(self.n_particles, dtype=bool)
+        keep[idx] = False
+        self.removed += int(idx.size)
+        self.removed_mass += float(self.mass[idx].sum())
+        self._permute(np.flatnonzero(keep))
+
+    def _permute(self, new_to_old: np.ndarray) -> None:
+        """Reorder/drop particles (new index -> old index). Pair and wall-candidate arrays are
+        remapped in place (dead entries dropped, pairs swapped to keep i < j with their history
+        vectors negated), so they stay consistent with the particle arrays."""
+        old_to_new = np.full(self.n_particles, -1, dtype=np.int64)
+        old_to_new[new_to_old] = np.arange(new_to_old.size)
+        for name in ("pos", "vel", "omg", "force", "torque", "rad", "mass", "mat", "ids"):
+            setattr(self, name, getattr(self, name)[new_to_old])
+        self.inv_mass = 1.0 / self.mass
+        self.inv_inertia = 1.0 / (0.4 * self.mass * self.rad**2)
+        a = old_to_new[self.pair_i]
+        b = old_to_new[self.pair_j]
+        alive = (a >= 0) & (b >= 0)
+        if self.has_bonds:
+            self.bonds_lost_by_separation += int(np.sum((self.bond_state == BOND_INTACT) & ~alive))
+            self.bond_state = self.bond_state[alive]
+            self.bond_ref = self.bond_ref[alive]
+        a, b, hist = a[alive], b[alive], self.pair_hist[alive]
+        swap = a > b
+        self.pair_i = np.where(swap, b, a).astype(np.int32)
+        self.pair_j = np.where(swap, a, b).astype(np.int32)
+        self.pair_hist = np.where(swap[:, None], -hist, hist)
+        cp = old_to_new[self.cand_p]
+        keep = cp >= 0
+        self.cand_p, self.cand_k, self.cand_hist = cp[keep], self.cand_k[keep], self.cand_hist[keep]
+
+    def _rebuild(self) -> None:
+        """Remove escaped particles, sort spatially, rebuild pair and wall lists with histories.
+
+        Called at a moment when the walls' world positions are those of ``self.time``."""
+        self._remove_escaped()
+        g = self.grid
+        cell_of, cell_start, order = bin_particles(self.pos, self.domain_lo, g.cell_size, g.dims)
+        self._permute(order)
+        n = self.n_particles
+        cell_of = cell_of[order]
+        slots = np.arange(n, dtype=np.int64)  # after the sort, cell c holds slots cell_start[c]...
+        old_keys = self.pair_i.astype(np.int64) * n + self.pair_j
+        start, pj = half_pair_list(self.pos, self.rad, self.skin, cell_of, cell_start, slots, g.dims)
+        pi = np.repeat(np.arange(n, dtype=np.int32), np.diff(start))
+        src = match_sorted_keys(old_keys, pi.astype(np.int64) * n + pj)
+        hit = src >= 0
+        hist = np.zeros((pj.size, 6))
+        hist[hit] = self.pair_hist[src[hit]]
+        if self.has_bonds:
+            state = np.zeros(pj.size, dtype=np.int8)
+            ref = np.zeros(pj.size)
+            state[hit] = self.bond_state[src[hit]]
+            ref[hit] = self.bond_ref[src[hit]]
+            self.bonds_lost_by_separation += self.bonds_intact - int(np.sum(state == BOND_INTACT))
+            self.bond_state, self.bond_ref = state, ref
+        self.pair_start, self.pair_i, self.pair_j, self.pair_hist = start, pi, pj, hist
+        self.jstart, self.jlist = transpose_pairs(n, pj)
+        self.pair_out = np.zeros((pj.size, 9))
+        self.broken = np.zeros(pj.size if self.has_bonds else 0, dtype=np.int8)
+        # wall candidates, sorted by particle then primitive
+        nprim = max(len(self.walls), 1)
+        old_cand_keys = self.cand_p * nprim + self.cand_k
+        self._update_tool_world(self.time)
+        cp, ck = wall_candidates(self.pos, self.rad, self.skin, self.walls.ptypes, self.walls.world,
+                                 self.walls.active, self.domain_lo, g.cell_size, g.dims,
+                                 cell_start, slots)
+        keys = cp * nprim + ck
+        srt = np.argsort(keys, kind="stable")
+        cp, ck, keys = cp[srt], ck[srt], keys[srt]
+        csrc = match_sorted_keys(old_cand_keys, keys)
+        chist = np.zeros((cp.size, 6))
+        chit = csrc >= 0
+        chist[chit] = self.cand_hist[csrc[chit]]
+        self.cand_p, self.cand_k, self.cand_hist = cp, ck, chist
+        self.cand_start = np.searchsorted(cp, np.arange(n + 1)).astype(np.int64)
+        self.cand_out = np.zeros((cp.size, 6))
+        self.tool_cands = np.flatnonzero(self.walls.owner[ck] >= 0).astype(np.int64)
+        self.pos_ref = self.pos.copy()
+        self.disp2 = np.zeros(n)
+        self._tool_ref = [t.motion.pose(self.time) for t in self.tools]
+        self.rebuilds += 1
+
+    def _update_tool_world(self, t: float) -> None:
+        for tool in self.tools:
+            R, x = tool.motion.pose(t)
+            for k in tool.primitives:
+                geo.transform_primitive(int(self.walls.ptypes[k]), self.walls.body[k], R, x,
+                                        self.walls.world[k])
+
+    # ------------------------------------------------------------------ bonds
+    def install_bonds(self, gap_tolerance: float = 0.0, materials=None) -> int:
+        """Bond every particle pair closer than ``gap_tolerance`` (m, surface gap; touching pairs
+        always qualify). Strengths come from the pair's contact law (linear model only).
+        Returns the number of bonds installed. Existing bonds are kept."""
+        gap_tolerance = require_nonnegative("gap_tolerance", gap_tolerance, "m")
+        if not self._ready:
+            self.prepare()
+        if gap_tolerance > self.skin:
+            raise ValueError(f"gap_tolerance must be in [0, skin = {self.skin:.3g}] m, got {gap_tolerance}")
+        if not self.has_bonds:
+            self.bond_state = np.zeros(self.pair_i.size, dtype=np.int8)
+            self.bond_ref = np.zeros(self.pair_i.size)
+            self.broken = np.zeros(self.pair_i.size, dtype=np.int8)
+            self.has_bonds = True
+        pi, pj = self.pair_i, self.pair_j
+        gap = np.linalg.norm(self.pos[pi] - self.pos[pj], axis=1) - self.rad[pi] - self.rad[pj]
+        sel = (gap <= gap_tolerance) & (self.bond_state == 0)
+        if materials is not None:
+            allowed = np.isin(self.mat[pi], materials) & np.isin(self.mat[pj], materials)
+            sel &= allowed
+        models = self._table[self.mat[pi[sel]], self.mat[pj[sel]], COL_MODEL]
+        if np.any(models != MODEL_LINEAR):
+            raise ValueError("contact bonds need the linear contact model for the bonded materials")
+        self.bond_state[sel] = BOND_INTACT
+        self.bond_ref[sel] = np.minimum(-gap[sel], 0.0)
+        return int(sel.sum())
+
+    @property
+    def bonds_intact(self) -> int:
+        return int(np.sum(self.bond_state == BOND_INTACT)) if self.has_bonds else 0
+
+    # ------------------------------------------------------------------ running
+    def _tool_arrays(self, t0: float, nsteps: int):
+        """Tool poses at the ends of the next steps and velocities at their mid-points."""
+        nt = len(self.tools)
+        R = np.zeros((nsteps, nt, 3, 3))
+        x = np.zeros((nsteps, nt, 3))
+        v = np.zeros((nsteps, nt, 3))
+        w = np.zeros((nsteps, nt, 3))
+        ts = t0 + self.dt * np.arange(1, nsteps + 1)
+        for tool in self.tools:
+            Rt, xt, _, _ = tool.motion.poses(ts)
+            _, _, vt, wt = tool.motion.poses(ts - 0.5 * self.dt)
+            R[:, tool.index], x[:, tool.index] = Rt, xt
+            v[:, tool.index], w[:, tool.index] = vt, wt
+        return R, x, v, w, self._tool_displacements(R, x)
+
+    def run(self, duration: float | None = None, steps: int | None = None, progress: bool = False,
+            callback=None) -> None:
+        """Advance by ``duration`` seconds or ``steps`` steps, recording every ``record_every`` steps.
+
+        ``callback(sim)`` is called after each record; return True from it to stop early.
+        """
+        if not self._ready:
+            self.prepare()
+        numba.set_num_threads(self._thread_count())
+        if (duration is None) == (steps is None):
+            raise ValueError("give exactly one of duration (s) or steps")
+        if steps is None:
+            steps = int(round(require_nonnegative("duration", duration, "s") / self.dt))
+        steps = int(steps)
+        bar = None
+        if progress:
+            from tqdm import tqdm
+            bar = tqdm(total=steps, unit="step", desc="dem", mininterval=1.0)
+        done = 0
+        try:
+            while done < steps:
+                chunk = min(self.record_every - (self.step % self.record_every), steps - done)
+                self._advance_chunk(chunk)
+                done += chunk
+                if bar is not None:
+                    bar.update(chunk)
+                if self.step % self.record_every == 0:
+                    self._record(chunk)
+                    if callback is not None and callback(self):
+                        break
+        finally:
+            if bar is not None:
+                bar.close()
+
+    def _kernel_args(self):
+        state = (self.pos, self.vel, self.omg, self.force, self.torque, self.rad, self.mass,
+                 self.inv_mass, self.inv_inertia, self.mat, self.pos_ref, self.disp2)
+        pairs = (self.pair_start, self.pair_i, self.pair_j, self.jstart, self.jlist, self.pair_hist,
+                 self.bond_state, self.bond_ref, self.pair_out, self.broken)
+        cands = (self.cand_start, self.cand_k, self.cand_hist, self.cand_out, self.tool_cands)
+        prims = (self.walls.ptypes, self.walls.body, self.walls.world, self.walls.material,
+                 self.walls.owner, self.walls.group, self.walls.active)
+        return state, pairs, cands, prims
+
+    def _thread_count(self) -> int:
+        """Threads for the kernels: all of them, except for small systems where the cost of
+        waking threads exceeds the work (results are identical for any count)."""
+        if self.threads is not None:
+            return max(1, min(int(self.threads), numba.config.NUMBA_NUM_THREADS))
+        return 1 if self.n_particles < SMALL_SYSTEM else numba.config.NUMBA_NUM_THREADS
+
+    def _advance_chunk(self, nsteps: int) -> None:
+        R, x, v, w, disp = self._tool_arrays(self.time, nsteps)
+        nt = len(self.tools)
+        if not hasattr(self, "_tool_total") or self._tool_total.shape[0] != nt:
+            self._tool_total = np.zeros((nt, 6))
+            self._tool_last = np.zeros((nt, 6))
+            self._tool_steps = 0
+        counters = np.zeros(1, dtype=np.int64)
+        params = np.array([*self.gravity, self.local_damping, (0.5 * self.skin) ** 2])
+        if not self._forces_valid:
+            self._prime_forces(params, counters)
+        s = 0
+        resume = False
+        while s < nsteps:
+            tools = (R[s:], x[s:], v[s:], w[s:], disp[s:], self._tool_last, self._tool_total)
+            done, status, who = advance(nsteps - s, resume, self.dt, *self._kernel_args(), tools,
+                                        self._table, params, counters)
+            s += done
+            self.step += done
+            self.time += done * self.dt
+            if status == STATUS_NONFINITE:
+                raise SimulationError(self._nonfinite_message(who))
+            if status == STATUS_REBUILD:
+                # the step in progress has drifted: rebuild at the pose of that step's end
+                self.time += self.dt
+                self._rebuild()
+                self.time -= self.dt
+                disp = self._tool_displacements(R, x)
+                resume = True
+        self._forces_valid = True
+        self._tool_steps += nsteps
+        self.bonds_broken += int(counters[0])
+
+    def _prime_forces(self, params, counters) -> None:
+        """Forces at the current state without moving (histories not advanced: dt = 0)."""
+        nt = len(self.tools)
+        R = np.zeros((1, nt, 3, 3))
+        x = np.zeros((1, nt, 3))
+        for tool in self.tools:
+            R[0, tool.index], x[0, tool.index] = tool.motion.pose(self.time)
+        zeros = np.zeros((1, nt, 3))
+        tools = (R, x, zeros, zeros, np.zeros(1), np.zeros((nt, 6)), np.zeros((nt, 6)))
+        prime_forces(*self._kernel_args(), tools, self._table, params, counters)
+        self._forces_valid = True
+
+    def _tool_displacements(self, R, x):
+        """Largest displacement (m) of any tool point per step, relative to the last rebuild."""
+        out = np.zeros(R.shape[0])
+        for tool in self.tools:
+            R0, x0 = self._tool_ref[tool.index]
+            rel = np.einsum("nij,kj->nik", R[:, tool.index], R0)
+            cos = np.clip((np.trace(rel, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+            d = np.linalg.norm(x[:, tool.index] - x0, axis=1) + np.arccos(cos) * tool.bound_radius
+            out = np.maximum(out, d)
+        return out
+
+    def _nonfinite_message(self, i: int) -> str:
+        parts = []
+        for name in ("pos", "vel", "force", "omg", "torque"):
+            if not np.all(np.isfinite(getattr(self, name)[i])):
+                parts.append(name)
+        return (f"non-finite state at step {self.step} (t = {self.time:.6g} s), particle id "
+                f"{int(self.ids[i])} (index {i}): non-finite {', '.join(parts) or 'displacement'}; "
+                f"likely cause: time step {self.dt:.3g} s too large for the contact stiffness or an "
+                f"extreme overlap")
+
+    # ------------------------------------------------------------------ records
+    def kinetic_energy(self) -> float:
+        """Translational + rotational kinetic energy (J)."""
+        trans = 0.5 * float(np.sum(self.mass * np.sum(self.vel**2, axis=1)))
+        rot = 0.5 * float(np.sum(0.4 * self.mass * self.rad**2 * np.sum(self.omg**2, axis=1)))
+        return trans + rot
+
+    def potential_energy(self) -> float:
+        """Gravitational potential energy (J) relative to the origin: -sum m g.x."""
+        return -float(np.sum(self.mass * (self.pos @ self.gravity)))
+
+    def _record(self, chunk: int) -> None:
+        row = {"t_s": self.time, "step": self.step, "particles": self.n_particles,
+               "removed": self.removed, "kinetic_J": self.kinetic_energy(),
+               "potential_J": self.potential_energy(), "bonds_intact": self.bonds_intact,
+               "bonds_broken": self.bonds_broken + self.bonds_lost_by_separation}
+        for tool in self.tools:
+            R, x = tool.motion.pose(self.time)
+            last = self._tool_last[tool.index]
+            mean = self._tool_total[tool.index] / max(self._tool_steps, 1)
+            for a, ax in enumerate("xyz"):
+                row[f"{tool.name}_x{ax}_m"] = x[a]
+                row[f"{tool.name}_F{ax}_N"] = last[a]
+                row[f"{tool.name}_T{ax}_Nm"] = last[3 + a]
+                row[f"{tool.name}_F{ax}_mean_N"] = mean[a]
+                row[f"{tool.name}_T{ax}_mean_Nm"] = mean[3 + a]
+        self._tool_total[:] = 0.0
+        self._tool_steps = 0
+        self.records.append(row)
+
+    def timeseries(self) -> pd.DataFrame:
+        """Records so far (one row every ``record_every`` steps), SI units in column names."""
+        return pd.DataFrame(self.records)

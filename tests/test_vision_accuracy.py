@@ -1,0 +1,74 @@
+"""Accuracy of the angle measurement on synthetic stills with known truth."""
+
+import numpy as np
+import pytest
+
+from calib import measure_image
+from calib.synthetic import Degradations, Scene, render_still
+
+
+@pytest.mark.parametrize("angle", [20, 25, 30, 35, 40, 45, 50])
+@pytest.mark.parametrize("material", ["dark", "light"])
+def test_clean_within_half_degree(angle, material):
+    sc = Scene(angle_left_deg=angle, angle_right_deg=angle + (3 if angle < 50 else -4),
+               material=material, seed=angle)
+    img, t = render_still(sc)
+    r = measure_image(img)
+    assert abs(r.repose_angle_left_deg - t["repose_angle_left_deg"]) <= 0.5
+    assert abs(r.repose_angle_right_deg - t["repose_angle_right_deg"]) <= 0.5
+    assert abs(r.pile_height_px - t["pile_height_px"]) <= 3.0
+    assert 0 < r.repose_angle_uncertainty_deg < 2
+
+
+DEGS = {
+    "tilt": Degradations(tilt_deg=3.0),
+    "perspective": Degradations(perspective=0.03),
+    "lighting": Degradations(lighting=0.35),
+    "shadow": Degradations(shadow=0.3),
+    "noise": Degradations(noise_sigma=6.0),
+    "jpeg": Degradations(jpeg_quality=60),
+    "portrait": Degradations(portrait=True),
+    "combined": Degradations.realistic(),
+    "combined_portrait": Degradations.realistic(portrait=True),
+}
+
+
+@pytest.mark.parametrize("name", list(DEGS))
+@pytest.mark.parametrize("angles", [(24, 29), (41, 36)])
+def test_degradations_within_1p5_degrees(name, angles):
+    sc = Scene(angle_left_deg=angles[0], angle_right_deg=angles[1], rig=True,
+               material="dark" if angles[0] < 30 else "light", seed=7)
+    img, t = render_still(sc, DEGS[name])
+    r = measure_image(img)
+    assert abs(r.repose_angle_left_deg - angles[0]) <= 1.5
+    assert abs(r.repose_angle_right_deg - angles[1]) <= 1.5
+    if name in ("tilt", "combined"):
+        assert abs(r.floor_tilt_deg + 3.0) < 0.5  # image y points down: +3 deg roll -> -3 slope
+
+
+def test_wrong_truth_would_fail():
+    """The check is sensitive: a 2-degree change in the scene is seen."""
+    a, _ = render_still(Scene(angle_left_deg=30, angle_right_deg=30))
+    b, _ = render_still(Scene(angle_left_deg=32, angle_right_deg=32))
+    ra, rb = measure_image(a), measure_image(b)
+    assert 1.5 < rb.repose_angle_deg - ra.repose_angle_deg < 2.5
+
+
+def test_rgb_and_grey_arrays_accepted():
+    img, t = render_still(Scene(angle_left_deg=33, angle_right_deg=33))
+    r1 = measure_image(img[..., ::-1].copy())
+    r2 = measure_image(img.mean(2).astype(np.uint8))
+    for r in (r1, r2):
+        assert abs(r.repose_angle_deg - 33) <= 0.5
+
+
+def test_scale_from_aruco_and_user():
+    img, t = render_still(Scene(marker=True, angle_left_deg=30, angle_right_deg=30))
+    r = measure_image(img, marker_size_m=0.06)
+    assert r.scale_source == "aruco"
+    assert abs(r.px_per_m - t["px_per_m"]) / t["px_per_m"] < 0.02
+    assert abs(r.pile_height_m - t["pile_height_px"] / t["px_per_m"]) < 0.005
+    r = measure_image(img, px_per_m=1000.0)
+    assert r.scale_source == "user" and r.pile_height_m == pytest.approx(r.pile_height_px / 1000, rel=1e-3)
+    r = measure_image(img)
+    assert r.px_per_m is None and r.pile_height_m is None and r.pile_base_width_m is None

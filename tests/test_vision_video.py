@@ -40,9 +40,10 @@ def test_flow_events_within_two_frames(videos, key):
     rel = np.array(r.discharge_curve["relative"])
     ts = np.array(r.discharge_curve["t_s"])
     assert len(rel) == len(ts) > 10
-    assert abs(rel[ts < t["flow_onset_s"]]).max() < 0.05
-    assert abs(rel[ts > t["flow_end_s"] + 2 / fps] - 1).max() < 0.05
-    mid = rel[(ts > t["flow_onset_s"] + 3 / fps) & (ts < t["flow_end_s"] - 3 / fps)]
+    fr = np.round(ts * fps)
+    assert abs(rel[fr < t["onset_frame"]]).max() < 0.05
+    assert abs(rel[fr > t["end_frame"] + 2] - 1).max() < 0.05
+    mid = rel[(fr > t["onset_frame"] + 3) & (fr < t["end_frame"] - 3)]
     assert (mid > 0.05).all() and (mid < 0.98).all()
 
 

@@ -134,7 +134,9 @@ def pile_profile(scene: Scene, x: np.ndarray, scale: float = 1.0) -> np.ndarray:
     hp = scene.pile_height_px() * scale
     aL = np.radians(scene.angle_left_deg)
     aR = np.radians(scene.angle_right_deg)
-    xc = scene.pile_center_frac * scene.width
+    # pile_center_frac places the middle of the base; the apex sits off it
+    # for an asymmetric pile
+    xc = scene.pile_center_frac * scene.width + 0.5 * (1 / np.tan(aL) - 1 / np.tan(aR)) * scene.pile_height_px()
     xL = xc - hp / np.tan(aL)
     xR = xc + hp / np.tan(aR)
     sL = (x - xL) * np.tan(aL)

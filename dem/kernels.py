@@ -120,8 +120,10 @@ def _mesh_duplicate(i, c, cand_start, cand_prim, ptypes, world, prim_group, prim
 def gather_forces(pos, vel, omg, rad, mass, mat, force, torque, gravity, local_damping,
                   pair_start, jstart, jlist, pair_out,
                   cand_start, cand_prim, cand_hist, cand_out, ptypes, world, prim_mat,
-                  prim_owner, prim_group, prim_active, tool_x, tool_v, tool_w, table, dt):
-    """Total force and torque on every particle: gravity, pairs, walls, optional local damping."""
+                  prim_owner, prim_group, prim_active, tool_x, tool_v, tool_w, table, dt,
+                  inv_mass, inv_inertia):
+    """Total force and torque on every particle (gravity, pairs, walls, optional local
+    damping), followed by the closing half kick v += F dt / (2 m) (none when dt = 0)."""
     n = pos.shape[0]
     empty_b = np.zeros(0, dtype=np.int8)
     empty_r = np.zeros(0)
@@ -231,24 +233,26 @@ def gather_forces(pos, vel, omg, rad, mass, mat, force, torque, gravity, local_d
         torque[i, 0] = tx
         torque[i, 1] = ty
         torque[i, 2] = tz
+        a = 0.5 * dt * inv_mass[i]
+        b = 0.5 * dt * inv_inertia[i]
+        vel[i, 0] += a * fx
+        vel[i, 1] += a * fy
+        vel[i, 2] += a * fz
+        omg[i, 0] += b * tx
+        omg[i, 1] += b * ty
+        omg[i, 2] += b * tz
 
 
 @njit(cache=True, parallel=True)
-def kick(vel, omg, force, torque, inv_mass, inv_inertia, half_dt):
-    for i in prange(vel.shape[0]):
-        a = half_dt * inv_mass[i]
-        b = half_dt * inv_inertia[i]
+def kick_drift(pos, vel, omg, force, torque, inv_mass, inv_inertia, dt, pos_ref, disp2):
+    """Opening half kick, then x += v dt; disp2[i] = squared displacement since the rebuild."""
+    for i in prange(pos.shape[0]):
+        a = 0.5 * dt * inv_mass[i]
+        b = 0.5 * dt * inv_inertia[i]
+        s = 0.0
         for k in range(3):
             vel[i, k] += a * force[i, k]
             omg[i, k] += b * torque[i, k]
-
-
-@njit(cache=True, parallel=True)
-def drift(pos, vel, dt, pos_ref, disp2):
-    """x += v dt; disp2[i] = squared displacement since the last rebuild."""
-    for i in prange(pos.shape[0]):
-        s = 0.0
-        for k in range(3):
             pos[i, k] += vel[i, k] * dt
             d = pos[i, k] - pos_ref[i, k]
             s += d * d
@@ -300,7 +304,7 @@ def prime_forces(state, pairs, cands, prims, tools, table, params, counters):
     gather_forces(pos, vel, omg, rad, mass, mat, force, torque, params[0:3], params[3],
                   pair_start, jstart, jlist, pair_out, cand_start, cand_prim, cand_hist,
                   cand_out, ptypes, world, prim_mat, prim_owner, prim_group, prim_active,
-                  tool_x[0], tool_v[0], tool_w[0], table, 0.0)
+                  tool_x[0], tool_v[0], tool_w[0], table, 0.0, inv_mass, inv_inertia)
     for p in range(broken.shape[0]):
         counters[0] += broken[p]
 
@@ -324,8 +328,7 @@ def advance(nsteps, resume_after_rebuild, dt, state, pairs, cands, prims, tools,
     half_skin = math.sqrt(half_skin2)
     for s in range(nsteps):
         if not (s == 0 and resume_after_rebuild):
-            kick(vel, omg, force, torque, inv_mass, inv_inertia, 0.5 * dt)
-            drift(pos, vel, dt, pos_ref, disp2)
+            kick_drift(pos, vel, omg, force, torque, inv_mass, inv_inertia, dt, pos_ref, disp2)
             bad = first_exceeding(disp2, half_skin2)
             if bad >= 0:
                 if not math.isfinite(disp2[bad]):
@@ -339,8 +342,7 @@ def advance(nsteps, resume_after_rebuild, dt, state, pairs, cands, prims, tools,
         gather_forces(pos, vel, omg, rad, mass, mat, force, torque, gravity, local_damping,
                       pair_start, jstart, jlist, pair_out, cand_start, cand_prim, cand_hist,
                       cand_out, ptypes, world, prim_mat, prim_owner, prim_group, prim_active,
-                      tool_x[s], tool_v[s], tool_w[s], table, dt)
-        kick(vel, omg, force, torque, inv_mass, inv_inertia, 0.5 * dt)
+                      tool_x[s], tool_v[s], tool_w[s], table, dt, inv_mass, inv_inertia)
         for p in range(broken.shape[0]):
             counters[0] += broken[p]
         if tool_cands.shape[0] > 0 or tool_last.shape[0] > 0:

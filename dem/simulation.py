@@ -572,6 +572,11 @@ class Simulation:
         self._tool_steps = 0
         self.records.append(row)
 
+    def save_checkpoint(self, path: str) -> None:
+        """Write a checkpoint (atomic) from which :func:`dem.io.load_checkpoint` continues."""
+        from .io import save_checkpoint
+        save_checkpoint(path, self)
+
     def timeseries(self) -> pd.DataFrame:
         """Records so far (one row every ``record_every`` steps), SI units in column names."""
         return pd.DataFrame(self.records)

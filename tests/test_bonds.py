@@ -1,0 +1,126 @@
+"""Contact bonds (linear model): breaking in tension at bond_tensile_N and in shear at
+bond_shear_N, bond bookkeeping, no tension without a bond, install_bonds gap tolerance.
+
+No external load exists in the API, so the load is applied by giving the two touching spheres
+small opposite velocities: the bond spring decelerates them and its force rises smoothly
+(monotonically, ~0.6 % of the strength per step with the fine step below) until it breaks.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from dem.materials import ContactLaw, Material
+from dem.simulation import Simulation
+
+R, RHO, KN = 0.01, 2500.0, 1e5
+MASS = RHO * 4.0 / 3.0 * math.pi * R**3
+M_EFF = 0.5 * MASS
+T, S = 2.0, 1.5  # bond strengths (N)
+
+
+def _pair_sim(bond=True, e=1.0, gap=0.0, velocities=None, skin=0.2 * R):
+    sim = Simulation((-0.1, -0.1, -0.1), (0.1, 0.1, 0.1), gravity=(0.0, 0.0, 0.0),
+                     record_every=1, skin=skin, threads=1)
+    s = sim.add_material(Material("s", density=RHO))
+    sim.set_contact(s, s, ContactLaw("linear", kn=KN, ks=KN, restitution=e, friction=0.5,
+                                     bond_tensile_N=T, bond_shear_N=S))
+    sim.add_particles([[0.0, 0.0, R + 0.5 * gap], [0.0, 0.0, -R - 0.5 * gap]], [R, R], s,
+                      velocities=velocities)
+    sim.prepare()
+    sim.dt = 0.002 * sim.dt_limit  # load increment per step << strength
+    if bond:
+        assert sim.install_bonds(gap_tolerance=0.0 if gap == 0.0 else 2.0 * gap) == 1
+    return sim
+
+
+def _by_id(sim, pid):
+    return int(np.flatnonzero(sim.ids == pid)[0])
+
+
+def _load_until_break(sim, component):
+    """Run, recording the largest tensile (component 'n') or shear ('t') force on particle 0."""
+    state = {"max": 0.0, "intact_before": sim.bonds_intact, "broken_before": sim.bonds_broken}
+
+    def watch(s_):
+        i, j = _by_id(s_, 0), _by_id(s_, 1)
+        d = s_.pos[i] - s_.pos[j]
+        n = d / np.linalg.norm(d)
+        f = s_.force[i]
+        fn = float(f @ n)
+        if component == "n":
+            load = -fn  # tension pulls i towards j
+        else:
+            load = float(np.linalg.norm(f - fn * n))
+        if s_.bonds_intact == 1:
+            state["max"] = max(state["max"], load)
+        return s_.bonds_intact == 0
+
+    steps = int(2.0 * math.pi * math.sqrt(M_EFF / KN) / sim.dt)  # one period of the bond
+    sim.run(steps=steps, callback=watch)
+    return state
+
+
+def test_bond_breaks_in_tension_at_strength():
+    # each sphere at u: amplitude of the bond force sqrt(m* kn) 2u = 1.5 T
+    u = 0.75 * T / math.sqrt(M_EFF * KN)
+    sim = _pair_sim(velocities=[[0.0, 0.0, u], [0.0, 0.0, -u]])
+    state = _load_until_break(sim, "n")
+    assert state["intact_before"] == 1 and state["broken_before"] == 0
+    assert sim.bonds_intact == 0 and sim.bonds_broken == 1
+    assert state["max"] == pytest.approx(T, rel=0.02)
+    # broken for good: the spheres fly apart with no further force
+    sim.run(steps=2000)
+    assert sim.bonds_intact == 0 and sim.bonds_broken == 1
+    assert np.allclose(sim.force, 0.0)
+
+
+def test_bond_breaks_in_shear_at_strength():
+    # the contact points also move by the spheres' spin: the tangential spring sees the
+    # effective mass 1/m_t = 2 (1/m + R^2/I) = 7/m, i.e. m_t = 2/7 m* (two free spheres)
+    u = 0.75 * S / math.sqrt(2.0 / 7.0 * M_EFF * KN)
+    sim = _pair_sim(velocities=[[u, 0.0, 0.0], [-u, 0.0, 0.0]])
+    state = _load_until_break(sim, "t")
+    assert sim.bonds_intact == 0 and sim.bonds_broken == 1
+    assert state["max"] == pytest.approx(S, rel=0.02)
+
+
+def test_bond_below_strength_holds():
+    u = 0.95 * 0.5 * T / math.sqrt(M_EFF * KN)  # peak tension 0.95 T
+    sim = _pair_sim(velocities=[[0.0, 0.0, u], [0.0, 0.0, -u]])
+    state = _load_until_break(sim, "n")
+    assert sim.bonds_intact == 1 and sim.bonds_broken == 0
+    assert state["max"] == pytest.approx(0.95 * T, rel=0.02)
+
+
+def test_unbonded_pair_carries_no_tension():
+    u = 0.75 * T / math.sqrt(M_EFF * KN)
+    sim = _pair_sim(bond=False, e=0.5, velocities=[[0.0, 0.0, u], [0.0, 0.0, -u]])
+    state = _load_until_break(sim, "n")
+    assert state["max"] <= 0.0
+    assert sim.bonds_broken == 0
+    assert sim.vel[_by_id(sim, 0), 2] == pytest.approx(u, rel=1e-12)
+
+
+def test_install_bonds_gap_tolerance():
+    g = 1e-4
+    sim = Simulation((-0.1, -0.1, -0.1), (0.1, 0.1, 0.1), gravity=(0.0, 0.0, 0.0),
+                     record_every=1, skin=0.2 * R, threads=1)
+    s = sim.add_material(Material("s", density=RHO))
+    sim.set_contact(s, s, ContactLaw("linear", kn=KN, ks=KN, restitution=1.0, friction=0.5,
+                                     bond_tensile_N=1e3, bond_shear_N=1e3))
+    # pair A (ids 0, 1): gap 0.5 g; pair B (ids 2, 3): gap 2 g, 5 R away along x
+    u = 0.01
+    sim.add_particles([[0.0, 0.0, R + 0.25 * g], [0.0, 0.0, -R - 0.25 * g],
+                       [5 * R, 0.0, R + g], [5 * R, 0.0, -R - g]], [R] * 4, s,
+                      velocities=[[0, 0, u], [0, 0, -u], [0, 0, u], [0, 0, -u]])
+    assert sim.install_bonds(gap_tolerance=g) == 1
+    assert sim.bonds_intact == 1
+    sim.run(steps=200)
+    # the bonded pair is held by its (unbroken) bond; the other flies apart freely
+    assert sim.vel[_by_id(sim, 0), 2] < u * (1.0 - 1e-3)
+    assert sim.force[_by_id(sim, 0), 2] < 0.0
+    assert sim.vel[_by_id(sim, 2), 2] == pytest.approx(u, rel=1e-12)
+    assert np.allclose(sim.force[[_by_id(sim, 2), _by_id(sim, 3)]], 0.0)

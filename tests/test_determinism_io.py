@@ -1,0 +1,102 @@
+"""Reproducibility (thread count, reruns, checkpoint restart), removal accounting, file output."""
+import os
+
+import numpy as np
+import pytest
+
+from dem import ContactLaw, Material, Simulation, SimulationError, geometry, psd
+from dem.io import load_checkpoint, write_snapshot_npz, write_vtk
+from dem.packing import lattice_positions
+
+
+def build(threads, n=600, seed=3):
+    sim = Simulation((-0.02, -0.02, -0.001), (0.02, 0.02, 0.08), record_every=50,
+                     threads=threads, seed=1, skin=0.0002)
+    m = sim.add_material(Material("p", density=2500, youngs=5e6, poisson=0.3))
+    w = sim.add_material(Material("w", rigid=True))
+    law = ContactLaw("hertz", restitution=0.3, friction=0.5, rolling_friction=0.1)
+    sim.set_contact(m, m, law)
+    sim.set_contact(m, w, law)
+    sim.walls.add(geometry.PLANE, geometry.plane_row((0, 0, 0), (0, 0, 1)), w)
+    sim.walls.add(geometry.CYLINDER, geometry.cylinder_row((0, 0, 0.0), (0, 0, 1), 0.01, 0.004), w)
+    rng = np.random.default_rng(seed)
+    r = psd.UniformRadius(0.0008, 0.0012).sample(n, rng)
+    x = lattice_positions(n, (-0.019, -0.019, 0.012), (0.019, 0.019, 0.08), 0.0012, rng)
+    sim.add_particles(x, r, m)
+    return sim
+
+
+def by_id(sim, arr):
+    return arr[np.argsort(sim.ids)]
+
+
+def test_bitwise_identical_for_1_and_2_threads_and_reruns():
+    runs = []
+    for threads in (1, 2, 1):
+        sim = build(threads)
+        sim.run(steps=2500)
+        assert sim.rebuilds > 3  # the lists were rebuilt and histories carried several times
+        runs.append((by_id(sim, sim.pos), by_id(sim, sim.omg), sim.timeseries()))
+    for pos, omg, ts in runs[1:]:
+        assert np.array_equal(pos, runs[0][0])
+        assert np.array_equal(omg, runs[0][1])
+        assert ts.equals(runs[0][2])
+
+
+def test_checkpoint_restart_continues_bitwise(tmp_path):
+    sim = build(1)
+    sim.run(steps=700)
+    path = tmp_path / "state.ckpt"
+    sim.save_checkpoint(str(path))
+    sim.run(steps=800)
+    again = load_checkpoint(str(path))
+    again.run(steps=800)
+    assert np.array_equal(by_id(sim, sim.pos), by_id(again, again.pos))
+    assert np.array_equal(by_id(sim, sim.vel), by_id(again, again.vel))
+    assert sim.timeseries().equals(again.timeseries())
+
+
+def test_bad_checkpoint_is_refused(tmp_path):
+    bad = tmp_path / "x.ckpt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match="not a dem checkpoint"):
+        load_checkpoint(str(bad))
+    with pytest.raises(ValueError, match="does not exist"):
+        load_checkpoint(str(tmp_path / "missing.ckpt"))
+
+
+def test_escaped_particles_are_removed_and_counted():
+    sim = Simulation((-0.01, -0.01, -0.01), (0.01, 0.01, 0.01), gravity=(0, 0, 0), threads=1)
+    m = sim.add_material(Material("p", density=1000))
+    sim.set_contact(m, m, ContactLaw("linear", kn=1e4, ks=1e4))
+    sim.add_particles([[0, 0, 0], [0.005, 0, 0]], [0.001, 0.001], m,
+                      velocities=[[0, 0, 5.0], [0, 0, 0]])
+    total_mass = sim.mass.sum()
+    sim.run(duration=0.01)
+    assert sim.removed == 1 and sim.n_particles == 1
+    assert sim.mass.sum() + sim.removed_mass == pytest.approx(total_mass, rel=1e-15)
+
+
+def test_nonfinite_state_stops_with_particle_and_step():
+    sim = Simulation((-0.01, -0.01, -0.01), (0.01, 0.01, 0.01), gravity=(0, 0, 0), threads=1)
+    m = sim.add_material(Material("p", density=1000))
+    sim.set_contact(m, m, ContactLaw("linear", kn=1e4, ks=1e4))
+    sim.add_particles([[0, 0, 0]], [0.001], m)
+    sim.run(steps=3)
+    sim.vel[0, 0] = np.nan
+    with pytest.raises(SimulationError, match=r"non-finite state at step 3 .*particle id 0"):
+        sim.run(steps=5)
+
+
+def test_vtk_and_npz_snapshots(tmp_path):
+    sim = build(1, n=50)
+    sim.run(steps=10)
+    vtk = tmp_path / "p.vtk"
+    write_vtk(str(vtk), sim)
+    head = vtk.read_bytes()[:200]
+    assert head.startswith(b"# vtk DataFile Version 3.0") and b"POINTS 50 double" in head
+    npz = tmp_path / "p.npz"
+    write_snapshot_npz(str(npz), sim)
+    data = np.load(npz)
+    assert np.array_equal(data["pos_m"], sim.pos) and data["ids"].shape == (50,)
+    assert not [f for f in os.listdir(tmp_path) if f.endswith(".tmp")]  # atomic: no leftovers

@@ -6,7 +6,12 @@ the apex height, the points with ``lo*Hm <= v <= hi*Hm`` (default 0.20-0.70)
 on each side of the apex form the flanks; the rounded tip (above ``hi``) and
 the toe (below ``lo``) are excluded.  Each flank is fitted with RANSAC on
 orthogonal distances (tolerance 1.5 px) then refined by total least squares
-with Tukey biweights; the repose angle is the angle of that line to the floor.
+with Tukey biweights.  The contour points are then moved to sub-pixel edge
+positions: along the fitted line's normal, the contrast profile (+-5 px) is
+sampled and the crossing of the *local* 50 % level between its material and
+background plateaus is taken (robust to shadows and lighting that change the
+contrast along the flank); the fit is repeated on these points (tolerance
+0.75 px).  The repose angle is the angle of that line to the floor.
 
 Per-flank uncertainty = root-sum-square of (a) the fit's standard error,
 doubled for the correlation of neighbouring contour pixels, and (b) the
@@ -115,19 +120,54 @@ def _fit_line(p, rng, tol=1.5, iters=300):
     return c, d, float(np.degrees(se)), int(sel.sum())
 
 
-def _flank(uv, side, apex_u, hm, lo, hi, rng):
+def _refine(p, d, edge_img, floor, radius=5.0, step=0.25):
+    """Sub-pixel edge points: along the normal of the first fit, the crossing
+    of the local 50 % level between the material plateau (inside) and the
+    background plateau (outside) of the contrast profile."""
+    nrm = np.array([-d[1], d[0]])
+    s = np.arange(-radius, radius + 1e-9, step)
+    pu = p[:, 0:1] + s[None, :] * nrm[0]
+    pv = p[:, 1:2] + s[None, :] * nrm[1]
+    x, y = floor.from_floor_frame(pu, pv)
+    prof = cv2.remap(edge_img, x.astype(np.float32), y.astype(np.float32), cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_REPLICATE)
+    if prof[:, :4].mean() < prof[:, -4:].mean():  # make index 0 the material side
+        prof = prof[:, ::-1]
+        s = -s[::-1]
+    hi_ = np.median(prof[:, :4], 1)
+    lo_ = np.median(prof[:, -4:], 1)
+    lev = 0.5 * (hi_ + lo_)
+    below = prof < lev[:, None]
+    j = np.argmax(below, 1)
+    ok = below.any(1) & (j > 0) & ((hi_ - lo_) > 0.25 * np.median(hi_ - lo_))
+    ii = np.arange(len(p))
+    jm = np.maximum(j - 1, 0)
+    a, b = prof[ii, jm], prof[ii, j]
+    f = np.where(np.abs(a - b) > 1e-9, (a - lev) / np.where(a == b, 1, a - b), 0.5)
+    off = s[jm] + f * (s[j] - s[jm])
+    q = p + off[:, None] * nrm[None, :]
+    return q[ok]
+
+
+def _flank(uv, side, apex_u, hm, lo, hi, rng, edge_img=None, floor=None):
     u, v = uv[:, 0], uv[:, 1]
     sel = (v >= lo * hm) & (v <= hi * hm) & ((u < apex_u) if side == "left" else (u > apex_u))
     p = uv[sel]
     if len(p) < 8:
         raise NoPileError(f"no pile found: too few points on the {side} flank ({len(p)})")
     c, d, se, n = _fit_line(p, rng)
+    if edge_img is not None:
+        q = _refine(p, d, edge_img, floor)
+        if len(q) >= 8:
+            c, d, se, n = _fit_line(q, rng, tol=0.75)
     ang = float(np.degrees(np.arctan2(abs(d[1]), abs(d[0]))))
     return FlankFit(ang, se, n, (float(c[0]), float(c[1])), (float(d[0]), float(d[1])))
 
 
 def fit_flanks(mask: np.ndarray, floor: FloorLine, lo: float = 0.20, hi: float = 0.70,
-               min_height_px: float = 12.0, seed: int = 0) -> PileGeometry:
+               min_height_px: float = 12.0, seed: int = 0, edge_img: np.ndarray | None = None) -> PileGeometry:
+    """``edge_img``: the signed contrast image (material positive); when given,
+    flank points are refined to sub-pixel edge positions."""
     xy, uv = pile_contour(mask, floor)
     v = uv[:, 1]
     hm = float(v.max()) + 0.5  # top pixel centre lies on average 0.5 px below the edge
@@ -136,14 +176,15 @@ def fit_flanks(mask: np.ndarray, floor: FloorLine, lo: float = 0.20, hi: float =
     top = uv[v >= hm - 0.5 - max(1.5, 0.01 * hm)]
     apex_u = float(np.median(top[:, 0]))
     rng = np.random.default_rng(seed)
-    L = _flank(uv, "left", apex_u, hm, lo, hi, rng)
-    R = _flank(uv, "right", apex_u, hm, lo, hi, rng)
+    ei = None if edge_img is None else np.ascontiguousarray(edge_img, np.float32)
+    L = _flank(uv, "left", apex_u, hm, lo, hi, rng, ei, floor)
+    R = _flank(uv, "right", apex_u, hm, lo, hi, rng, ei, floor)
     uncs = []
     for side, F in (("left", L), ("right", R)):
         alt = []
         for dl in (-0.05, 0.05):
             try:
-                alt.append(_flank(uv, side, apex_u, hm, lo + dl, hi + dl, rng).angle_deg)
+                alt.append(_flank(uv, side, apex_u, hm, lo + dl, hi + dl, rng, ei, floor).angle_deg)
             except NoPileError:
                 pass
         sens = 0.5 * (max(alt + [F.angle_deg]) - min(alt + [F.angle_deg]))

@@ -102,7 +102,7 @@ def atomic_write_bytes(path: str, data: bytes) -> None:
 def _geometry(gray, background, floor, polarity=None, lo=0.2, hi=0.7):
     d = contrast(gray, background)
     mask, pol, thr = segment_pile(d, floor, polarity)
-    geo = fit_flanks(mask, floor, lo, hi)
+    geo = fit_flanks(mask, floor, lo, hi, edge_img=(pol * d).astype(np.float32))
     return geo, mask, pol, thr
 
 

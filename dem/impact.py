@@ -129,7 +129,8 @@ def run_impact(model: str = "hertz", target: str = "wall", radius: float = 0.01,
     sim.run(steps=50 * int(steps_per_contact), callback=watch)
     if state["t_end"] is None:
         raise RuntimeError("the contact did not end within 50 estimated contact times")
-    # one more step so that the final half kick after separation is complete (no force now)
+    # the step that detected the separation ended with a force evaluation at the separated
+    # position (zero) and its closing half kick: the rebound velocities are complete
     e = rel_vn() / -v_in if v_in != 0 else float("nan")
     vt_out = float(sim.vel[0, 0])
     vt_in = vt if target == "wall" else 0.5 * vt

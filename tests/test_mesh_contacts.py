@@ -37,21 +37,25 @@ def _settle(sim):
     assert float(np.abs(sim.vel[0]).max()) < 1e-9, "did not come to rest"
 
 
-def test_shared_edge_single_contact():
+@pytest.mark.parametrize("offset", [0.0, 0.3 * R])
+def test_shared_edge_single_contact(offset):
     # two coplanar triangles sharing the edge x = 0 (along y); the sphere sits on that edge
+    # (offset 0), or on the face of the second triangle with its contact disc crossing the edge
     tris = [[(0.0, -L, 0.0), (0.0, L, 0.0), (-L, 0.0, 0.0)],
             [(0.0, -L, 0.0), (L, 0.0, 0.0), (0.0, L, 0.0)]]
-    sim = _sim(tris, (0.0, 0.0, R))
+    sim = _sim(tris, (offset, 0.0, R))
     _settle(sim)
     assert R - sim.pos[0, 2] == pytest.approx(MASS * G / KN, rel=1e-3)
-    assert abs(sim.pos[0, 0]) < 1e-9 and abs(sim.pos[0, 1]) < 1e-9
+    assert abs(sim.pos[0, 0] - offset) < 1e-9 and abs(sim.pos[0, 1]) < 1e-9
 
 
-def test_shared_vertex_single_contact():
-    # fan of 6 triangles around the origin; the sphere sits on the shared vertex
+@pytest.mark.parametrize("offset", [0.0, 0.2 * R])
+def test_shared_vertex_single_contact(offset):
+    # fan of 6 triangles around the origin; the sphere sits on the shared vertex (or off it,
+    # inside one face, its contact disc covering the vertex and two edges)
     ring = [(L * math.cos(k * math.pi / 3), L * math.sin(k * math.pi / 3), 0.0) for k in range(6)]
     tris = [[(0.0, 0.0, 0.0), ring[k], ring[(k + 1) % 6]] for k in range(6)]
-    sim = _sim(tris, (0.0, 0.0, R))
+    sim = _sim(tris, (offset * math.cos(0.4), offset * math.sin(0.4), R))
     _settle(sim)
     assert R - sim.pos[0, 2] == pytest.approx(MASS * G / KN, rel=1e-3)
 

@@ -86,12 +86,20 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     a = build_parser().parse_args(argv)
     _, _, run = SUBCOMMANDS[a.command]
+    import cv2
+
     try:
         return run(a)
-    except MeasurementError as e:
+    except (MeasurementError, cv2.error) as e:
         msg = " ".join(str(e).split())
+        if isinstance(e, cv2.error):
+            msg = f"OpenCV could not process the input: {msg[:200]}"
         sys.stderr.write(f"calib {a.command}: error: {msg}\n")
         return 2
+    except BrokenPipeError:  # e.g. `calib measure ... --json | head`
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":

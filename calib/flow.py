@@ -5,7 +5,9 @@ Every frame is reduced to grey at <= 320 px (area averaging), gain-normalised
 with (a) the background, the median of the first ``n_bg`` frames, and (b) the
 previous frame.  A pixel "changes" when it differs by more than
 ``max(5 sigma, 3)`` grey levels, sigma being the robust frame-to-frame noise
-of the background frames.  A frame changes when more than ``thr_count``
+of the background frames; a 3x3 opening of the changed-pixel mask removes
+scattered sensor/codec noise (e.g. the noise refresh at an mp4v key frame)
+and keeps coherent changes.  A frame changes when more than ``thr_count``
 pixels do (3x the largest count among the background frames, at least
 0.02 % of the pixels).
 
@@ -45,6 +47,14 @@ class FlowTracker:
         self.stride = 1
         self.thr_pix = None
         self.thr_count = None
+        self._k = np.ones((3, 3), np.uint8)
+
+    def _count(self, diff) -> int:
+        """Changed pixels, after a 3x3 opening that removes scattered codec and
+        sensor noise but keeps coherent changes (stream, growing pile)."""
+        m = (np.abs(diff) > self.thr_pix).astype(np.uint8)
+        m = cv2.morphologyEx(m, cv2.MORPH_OPEN, self._k)
+        return int(cv2.countNonZero(m))
 
     def _small(self, gray):
         sm = cv2.resize(gray, self.size, interpolation=cv2.INTER_AREA) if self.s < 1 else gray
@@ -64,18 +74,18 @@ class FlowTracker:
                 diffs = np.abs(np.diff(st, axis=0))
                 sig = 1.4826 * float(np.median(diffs)) / np.sqrt(2) if diffs.size else 0.0
                 self.thr_pix = max(5 * sig, 3.0)
-                cnt = [(dd > self.thr_pix).sum() for dd in diffs]
+                cnt = [self._count(dd) for dd in diffs]
                 self.thr_count = max(3 * max(cnt + [0]), 2e-4 * sm.size, 5)
                 # counts of the background frames themselves
                 for f in self.bg_frames:
-                    self.a_bg.append(int((np.abs(f - self.bg) > self.thr_pix).sum()))
+                    self.a_bg.append(self._count(f - self.bg))
                 self.d_prev = [0] + [int(c) for c in cnt]
         else:
             med = float(np.median(sm[:: 4, :: 4]))
             if med > 1:
                 sm = sm * (self.bg_med / med)
-            self.a_bg.append(int((np.abs(sm - self.bg) > self.thr_pix).sum()))
-            self.d_prev.append(int((np.abs(sm - self.prev) > self.thr_pix).sum()))
+            self.a_bg.append(self._count(sm - self.bg))
+            self.d_prev.append(self._count(sm - self.prev))
         if self.k % self.stride == 0:
             self.samples.append((self.k, sm.astype(np.uint8) if sm.max() < 256 else np.clip(sm, 0, 255).astype(np.uint8)))
             if len(self.samples) > self.max_samples:

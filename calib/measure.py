@@ -31,7 +31,7 @@ import numpy as np
 
 from .errors import FlowNotStoppedError, InputError, MeasurementError, NoFlowError
 from .flanks import PileGeometry, fit_flanks
-from .floor import FloorLine, detect_floor
+from .floor import detect_floor
 from .flow import FlowTracker
 from .scale import resolve_scale
 from .segment import contrast, illumination_model, segment_pile, to_gray
@@ -93,6 +93,9 @@ def atomic_write_bytes(path: str, data: bytes) -> None:
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
+        um = os.umask(0)
+        os.umask(um)
+        os.chmod(tmp, 0o666 & ~um)
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):

@@ -48,3 +48,4 @@ def resolve_scale(gray, px_per_m=None, marker_size_m=None, dictionary="DICT_4X4_
     if require:
         raise ScaleNotFoundError("scale required but none available: give --px-per-m or --marker-size-m")
     return None, None
+

@@ -35,7 +35,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import tempfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -393,6 +393,9 @@ def write_video(
                 m, flowing = 1.0, False
             vw.write(r.frame(np.sqrt(m), flowing, 1.0 - m, rng))
         vw.release()
+        um = os.umask(0)
+        os.umask(um)
+        os.chmod(tmp, 0o666 & ~um)
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):

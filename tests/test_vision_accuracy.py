@@ -72,3 +72,12 @@ def test_scale_from_aruco_and_user():
     assert r.scale_source == "user" and r.pile_height_m == pytest.approx(r.pile_height_px / 1000, rel=1e-3)
     r = measure_image(img)
     assert r.px_per_m is None and r.pile_height_m is None and r.pile_base_width_m is None
+
+
+@pytest.mark.xfail(reason="known weakness: uncorrected 3% keystone in portrait frames biases the left "
+                          "flank by up to ~1.9 deg (see studies/vision_accuracy/README.md)", strict=False)
+def test_combined_portrait_known_weak_case():
+    sc = Scene(angle_left_deg=40, angle_right_deg=25, rig=True, material="dark", seed=104)
+    img, t = render_still(sc, Degradations.realistic(portrait=True))
+    r = measure_image(img)
+    assert abs(r.repose_angle_left_deg - 40) <= 1.5

@@ -62,3 +62,14 @@ def test_cli_json_and_audit(videos, tmp_path, capsys):
     assert png.exists() and png.stat().st_size > 10000
     assert json.loads((tmp_path / "clean.json").read_text())["repose_angle_deg"] == d["repose_angle_deg"]
     assert not [f for f in os.listdir(tmp_path) if f.startswith(".tmp_")]
+
+
+def test_portrait_60fps_mp4(tmp_path):
+    p = str(tmp_path / "portrait.mp4")
+    t = write_video(p, Scene(width=270, height=480, angle_left_deg=35, angle_right_deg=30, seed=5),
+                    Degradations(portrait=True, noise_sigma=4.0, tilt_deg=2.0, motion_blur_px=15),
+                    fps=60, n_frames=40, onset_frame=5, end_frame=27)
+    r = measure_video(p)
+    assert abs(r.flow_onset_s * 60 - 5) <= 2 and abs(r.flow_end_s * 60 - 27) <= 2
+    assert r.fps == 60
+    assert abs(r.repose_angle_deg - 32.5) <= 1.5

@@ -4,6 +4,8 @@ Usage:  python studies/vision_accuracy/run_study.py
 Writes accuracy.csv (one row per flank) and accuracy.png (abs error vs
 angle, one line per condition) next to this script, atomically, and prints
 mean / max absolute error per condition.  Synthetic stills, 960x540.
+Also writes flow.csv: onset/end frame errors on 18 small videos
+(24/30/60 fps x mp4v/MJPG x clean/combined/combined-portrait).
 """
 
 import io
@@ -31,11 +33,50 @@ CONDITIONS = {
     "portrait": Degradations(portrait=True),
     "combined": Degradations.realistic(),
     "combined portrait": Degradations.realistic(portrait=True),
+    "perspective 2%": Degradations(perspective=0.02),
+    "combined portrait persp 2%": Degradations.realistic(portrait=True, perspective=0.02),
 }
 ANGLES = [20, 25, 30, 35, 40, 45, 50]
 
 
+def flow_study():
+    """Onset/end frame errors on small synthetic videos (fps x codec x degradation)."""
+    import tempfile
+    from calib import measure_video
+    from calib.synthetic import write_video
+    rows = []
+    d = tempfile.mkdtemp()
+    i = 0
+    for fps in (24, 30, 60):
+        for ext in (".mp4", ".avi"):
+            for dname, deg in (("clean", Degradations()), ("combined", Degradations.realistic()),
+                               ("combined portrait", Degradations.realistic(portrait=True))):
+                i += 1
+                on, end, n = 6 + i % 5, 30 + i % 7, 50
+                p = os.path.join(d, f"v{i}{ext}")
+                t = write_video(p, Scene(width=480, height=270, angle_left_deg=25 + i % 20, angle_right_deg=30,
+                                         rig=True, material="dark" if i % 2 else "light", seed=i),
+                                deg, fps=fps, n_frames=n, onset_frame=on, end_frame=end)
+                try:
+                    r = measure_video(p)
+                    eo = round(r.flow_onset_s * fps) - on
+                    ee = round(r.flow_end_s * fps) - end
+                    ea = r.repose_angle_deg - t["repose_angle_deg"]
+                    fail = ""
+                except MeasurementError as e:
+                    eo = ee = ea = np.nan
+                    fail = str(e)
+                os.remove(p)
+                rows.append(dict(fps=fps, codec=ext, condition=dname, onset_err_frames=eo, end_err_frames=ee,
+                                 mean_angle_err_deg=ea, failure=fail))
+    df = pd.DataFrame(rows)
+    atomic_write_bytes(os.path.join(HERE, "flow.csv"), df.to_csv(index=False, float_format="%.4f").encode())
+    print(df.to_string())
+    return df
+
+
 def main():
+    fdf = flow_study()
     rows = []
     for cname, deg in CONDITIONS.items():
         for mat in ("dark", "light"):
@@ -80,7 +121,7 @@ def main():
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=80)
     atomic_write_bytes(os.path.join(HERE, "accuracy.png"), buf.getvalue())
-    return 0 if df["failure"].eq("").all() else 1
+    return 0 if (df["failure"].fillna("").eq("").all() and fdf["failure"].eq("").all()) else 1
 
 
 if __name__ == "__main__":

@@ -1,0 +1,534 @@
+"""The hopper trial: the seed study's calibration experiment, and its geometric repose angle.
+
+Geometry (SI units, z up, floor plane at z = 0, hopper axis on x = y = 0), as in the seed:
+a square pyramidal hopper whose four faces (convex trapezoids, one polygon mesh each) stand at
+``wall_angle_deg`` = 60 deg from the horizontal, with an 8 x 8 cm top and a square outlet of side
+``opening_m`` (default 3.2 cm) at ``outlet_z`` = 16 cm above the floor. The hopper height is
+(top_half - opening/2) tan(60 deg), so it depends on the opening. The outlet is closed by a
+square plate (a polygon) that is switched off at t = 0.
+
+Fill (cached): particles are placed on a jittered cubic lattice (spacing 2.1 r_max) inside the
+hopper and in a vertical square extension above its top (4 vertical polygons), and settled under
+gravity with the outlet closed, with a canonical fill law that does not depend on the card's
+contact values (linear kn = ks = 1e4 N/m, friction 0.5, wall friction 0.3, restitution 0.3, local
+damping 0.3 while filling, no bonds), until the kinetic energy drops below
+``1e-5 M g d_mean`` (or ``fill_max_s``). Particles whose centre lies above the top rim are then
+dropped, the extension is removed, the kept particles are re-created at rest in a fresh
+simulation and settled for ``resettle_s`` with the outlet closed. That state is saved as a
+checkpoint in the cache folder (``$REGOLITH_CACHE/hopper`` or ``~/.cache/regolith-anchor/hopper``)
+keyed by the card's particle set, opening, scale, seed and the fill parameters; a later trial that
+only changes contact values reloads it and replaces the contact laws.
+
+Trial: the card's laws are applied, contact bonds are installed
+(``sim.install_bonds(card.bond_gap_tolerance)``), the plate is removed at t = 0 and the run goes
+on until one of:
+
+* no flow: at ``t = noflow_check_s`` (0.4 s; the free fall from the outlet to the floor takes
+  0.18 s) less than ``noflow_fraction`` (2 %) of the mass has left the hopper;
+* rest: the hopper mass has not changed by more than 0.1 % of the total over the last
+  ``rest_window_s`` (0.1 s) and the translational kinetic energy (a sphere spinning in place
+  about the vertical, which no contact resists, moves nothing) is below ``rest_ke_fraction`` (1e-3) x
+  M g d_mean (M: total mass, d_mean: mean diameter);
+* ``max_s`` of simulated time.
+
+``flowed`` is True when at least ``flow_fraction`` (10 %) of the mass left the hopper. A particle
+"has left the hopper" (discharged) when its centre is below the outlet plane by more than r_max;
+particles leaving the domain (rolling off the floor, |x|, |y| > floor_half) are "lost". Mass is
+conserved exactly: in hopper + discharged + lost = total.
+
+Mass-flow rate: a straight-line fit of the discharged mass against time over the records where
+the discharged mass lies between 20 % and 80 % of its final value (the middle of the discharge).
+
+Repose angle: :func:`geometric_repose_angle` on the particles on the floor (side view, x-z).
+
+Scales: ``paper`` is the seed's (the card's fine class, radii 1-2.5 mm with the default card,
+about three thousand particles for the 3.2 cm opening); ``quick`` (CI) is the same hopper with the
+fine radii multiplied by ``QUICK_RADIUS_FACTOR`` = 2 (about 8x fewer particles and a 2.8x larger
+stable time step).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from . import geometry as geo
+from .io import load_checkpoint, write_csv, write_snapshot_npz, write_text
+from .materials import ContactLaw
+from .simulation import Simulation
+
+TOP_HALF_M = 0.04           #: half side of the 8 x 8 cm top (m)
+WALL_ANGLE_DEG = 60.0       #: hopper faces from the horizontal
+OUTLET_Z_M = 0.16           #: outlet height above the floor (m)
+QUICK_RADIUS_FACTOR = 2.0   #: quick scale: radii x this factor
+SCALES = ("paper", "quick")
+FILL_LAW = dict(kn=1e4, ks=1e4, restitution=0.3, friction=0.5)
+FILL_WALL_FRICTION = 0.3
+FILL_VERSION = 1            #: bump when the fill procedure changes (invalidates the cache)
+
+
+# ----------------------------------------------------------------------------- geometry
+@dataclass(frozen=True)
+class HopperGeometry:
+    opening_m: float = 0.032
+    top_half_m: float = TOP_HALF_M
+    wall_angle_deg: float = WALL_ANGLE_DEG
+    outlet_z_m: float = OUTLET_Z_M
+
+    @property
+    def a(self) -> float:
+        return 0.5 * self.opening_m
+
+    @property
+    def height_m(self) -> float:
+        return (self.top_half_m - self.a) * math.tan(math.radians(self.wall_angle_deg))
+
+    @property
+    def top_z_m(self) -> float:
+        return self.outlet_z_m + self.height_m
+
+    def half_width(self, z):
+        """Inner half width of the hopper at height z (m); the top half width above the rim."""
+        z = np.asarray(z, dtype=float)
+        w = self.a + (z - self.outlet_z_m) / math.tan(math.radians(self.wall_angle_deg))
+        return np.clip(w, self.a, self.top_half_m)
+
+    def faces(self) -> list[np.ndarray]:
+        a, b, z0, zt = self.a, self.top_half_m, self.outlet_z_m, self.top_z_m
+        out = []
+        for s in (1.0, -1.0):
+            out.append(np.array([[s * a, -a, z0], [s * a, a, z0], [s * b, b, zt], [s * b, -b, zt]]))
+            out.append(np.array([[-a, s * a, z0], [a, s * a, z0], [b, s * b, zt], [-b, s * b, zt]]))
+        return out
+
+
+def check_opening(opening_m: float, top_half_m: float = TOP_HALF_M, name: str = "opening") -> float:
+    o = float(opening_m)
+    if not math.isfinite(o) or o <= 0.0 or o >= 2.0 * top_half_m:
+        raise ValueError(f"{name} must be in (0, {2 * top_half_m:g}) m (the hopper top side), "
+                         f"got {opening_m!r}")
+    return o
+
+
+def add_hopper_walls(sim: Simulation, geom: HopperGeometry, wall_mat: int, plate_margin: float,
+                     extension_m: float = 0.0) -> dict:
+    """Floor plane, 4 faces, outlet plate (and an optional vertical extension above the top)."""
+    idx = {"floor": sim.walls.add(geo.PLANE, geo.plane_row((0, 0, 0), (0, 0, 1)), wall_mat)}
+    idx["faces"] = np.concatenate([sim.walls.add_polygon(f, wall_mat) for f in geom.faces()])
+    p = geom.a + plate_margin
+    z0 = geom.outlet_z_m
+    idx["plate"] = sim.walls.add_polygon(
+        np.array([[-p, -p, z0], [p, -p, z0], [p, p, z0], [-p, p, z0]]), wall_mat)
+    if extension_m > 0:
+        b, zt, ze = geom.top_half_m, geom.top_z_m, geom.top_z_m + extension_m
+        ext = []
+        for s in (1.0, -1.0):
+            ext.append(sim.walls.add_polygon(np.array([[s * b, -b, zt], [s * b, b, zt], [s * b, b, ze], [s * b, -b, ze]]), wall_mat))
+            ext.append(sim.walls.add_polygon(np.array([[-b, s * b, zt], [b, s * b, zt], [b, s * b, ze], [-b, s * b, ze]]), wall_mat))
+        idx["extension"] = np.concatenate(ext)
+    return idx
+
+
+# ----------------------------------------------------------------------------- repose angle
+def surface_profile(x, z, r, bin_width: float | None = None):
+    """Upper surface of a side view: bin centres (m) and the highest sphere top (z + r) per bin
+    (NaN where a bin is empty). Default bin width: the mean diameter."""
+    x = np.asarray(x, float)
+    top = np.asarray(z, float) + np.asarray(r, float)
+    w = float(bin_width) if bin_width else 2.0 * float(np.mean(r))
+    lo = float(np.min(x - r)) - 1e-12
+    nb = max(int(math.ceil((float(np.max(x + r)) - lo) / w)), 1)
+    k = np.clip(((x - lo) / w).astype(int), 0, nb - 1)
+    prof = np.full(nb, -np.inf)
+    np.maximum.at(prof, k, top)
+    prof[~np.isfinite(prof)] = np.nan
+    return lo + w * (np.arange(nb) + 0.5), prof
+
+
+def geometric_repose_angle(x, z, r, lo_frac: float = 0.2, hi_frac: float = 0.8,
+                           bin_width: float | None = None, floor_z: float = 0.0) -> dict:
+    """Repose angle (deg) of a pile from particle positions, seen from the side (x-z plane).
+
+    Method: project the spheres on the x-z plane; the upper surface profile is the highest
+    sphere top (z + r) in bins of ``bin_width`` (default: the mean diameter) along x; the pile
+    height h is the profile maximum above ``floor_z`` and the peak is its bin. Walking outwards
+    from the peak on each side, bins are kept while the profile stays above ``lo_frac`` h (so
+    stray particles beyond the toe are never reached); among them, those between ``lo_frac`` h and
+    ``hi_frac`` h (leaving out the tip and the toe) get a least-squares straight line, whose slope
+    gives the flank angle atan|slope|. Returns {'left_deg', 'right_deg', 'mean_deg',
+    'height_m', 'peak_x_m', 'left_points', 'right_points'} (NaN for a flank with < 3 points).
+    """
+    x = np.asarray(x, float)
+    z = np.asarray(z, float) - floor_z
+    r = np.asarray(r, float)
+    if x.size == 0:
+        raise ValueError("geometric_repose_angle needs at least one particle")
+    xc, prof = surface_profile(x, z, r, bin_width)
+    h = float(np.nanmax(prof))
+    ipk = int(np.nanargmax(prof))
+    out = {"height_m": h, "peak_x_m": float(xc[ipk])}
+    for side, step in (("left", -1), ("right", 1)):
+        xs, zs = [], []
+        i = ipk
+        while 0 <= i < xc.size and np.isfinite(prof[i]) and prof[i] >= lo_frac * h:
+            if prof[i] <= hi_frac * h:
+                xs.append(xc[i])
+                zs.append(prof[i])
+            i += step
+        out[f"{side}_points"] = len(xs)
+        if len(xs) >= 3:
+            slope = np.polyfit(np.array(xs), np.array(zs), 1)[0]
+            out[f"{side}_deg"] = math.degrees(math.atan(abs(slope)))
+        else:
+            out[f"{side}_deg"] = float("nan")
+    out["mean_deg"] = float(np.nanmean([out["left_deg"], out["right_deg"]])) \
+        if np.isfinite([out["left_deg"], out["right_deg"]]).any() else float("nan")
+    return out
+
+
+def flow_rate_fit(t, m, lo_frac: float = 0.2, hi_frac: float = 0.8) -> float:
+    """Slope (kg/s) of a straight line through (t, m) where m lies in [lo, hi] x its final value."""
+    t = np.asarray(t, float)
+    m = np.asarray(m, float)
+    if m.size < 2 or m[-1] <= 0:
+        return 0.0
+    sel = (m >= lo_frac * m[-1]) & (m <= hi_frac * m[-1])
+    if sel.sum() < 3:
+        return float("nan")
+    return float(np.polyfit(t[sel], m[sel], 1)[0])
+
+
+# ----------------------------------------------------------------------------- fill and cache
+def _scale_factor(scale: str) -> float:
+    if scale not in SCALES:
+        raise ValueError(f"scale must be one of {list(SCALES)}, got {scale!r}")
+    return 1.0 if scale == "paper" else QUICK_RADIUS_FACTOR
+
+
+def _particle_class(card):
+    names = [c.name for c in card.classes]
+    return card.particle_class("fine" if "fine" in names else names[0])
+
+
+def cache_dir() -> str:
+    base = os.environ.get("REGOLITH_CACHE") or os.path.join(os.path.expanduser("~"), ".cache",
+                                                             "regolith-anchor")
+    return os.path.join(base, "hopper")
+
+
+def _fill_key(card, opening_m, scale, seed, fill_params) -> str:
+    blob = json.dumps({"particles": card.particle_set_key(), "opening_m": float(opening_m),
+                       "scale": scale, "seed": int(seed), "fill": fill_params,
+                       "version": FILL_VERSION}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:20]
+
+
+def _domain(geom: HopperGeometry, floor_half: float, extension: float):
+    return (-floor_half, -floor_half, -0.01), (floor_half, floor_half, geom.top_z_m + extension + 0.01)
+
+
+def _fill_laws(sim, ids, card):
+    """Canonical fill law (card-independent contact values)."""
+    law = ContactLaw("linear", **FILL_LAW)
+    wall = ContactLaw("linear", kn=FILL_LAW["kn"], ks=FILL_LAW["ks"],
+                      restitution=FILL_LAW["restitution"], friction=FILL_WALL_FRICTION)
+    names = [c.name for c in card.classes]
+    for i, a in enumerate(names):
+        for b in names[i:]:
+            sim.set_contact(ids[a], ids[b], law)
+        sim.set_contact(ids[a], ids["wall"], wall)
+        sim.set_contact(ids[a], ids["tool"], wall)
+
+
+def _lattice_in_hopper(geom: HopperGeometry, r_max: float, z_hi: float, rng) -> np.ndarray:
+    s = 2.1 * r_max
+    b = geom.top_half_m - 1.05 * r_max
+    xs = np.arange(-b, b + 1e-12, s)
+    xs += 0.5 * (-b - xs[0] + b - xs[-1])  # centre the lattice
+    zs = np.arange(geom.outlet_z_m + 1.05 * r_max, z_hi - r_max, s)
+    gz, gy, gx = np.meshgrid(zs, xs, xs, indexing="ij")
+    p = np.column_stack([gx.ravel(), gy.ravel(), gz.ravel()])
+    p += rng.uniform(-0.02 * s, 0.02 * s, p.shape)
+    lim = geom.half_width(p[:, 2]) - 1.1 * r_max / math.sin(math.radians(geom.wall_angle_deg))
+    inside = (np.abs(p[:, 0]) <= lim) & (np.abs(p[:, 1]) <= lim)
+    inside &= p[:, 2] >= geom.outlet_z_m + 1.05 * r_max
+    return p[inside]
+
+
+def _new_sim(card, geom, floor_half, extension, seed, threads, dt=None, local_damping=0.0,
+             record_every=200):
+    lo, hi = _domain(geom, floor_half, extension)
+    sim = Simulation(lo, hi, dt=dt, local_damping=local_damping, record_every=record_every,
+                     seed=seed, threads=threads)
+    ids = card.apply(sim)
+    return sim, ids
+
+
+def fill_hopper(card, opening_m=0.032, scale="paper", seed=0, threads=None, progress=False,
+                extension_m=None, fill_max_s=1.5, resettle_s=0.1, floor_half=0.15,
+                fill_dt_fraction=0.5) -> tuple[Simulation, dict]:
+    """Fill and settle the hopper (outlet closed). Returns (sim, info)."""
+    geom = HopperGeometry(check_opening(opening_m))
+    f = _scale_factor(scale)
+    pc = _particle_class(card)
+    rng = np.random.default_rng(seed)
+    r_max = pc.radius.largest * f
+    if extension_m is None:
+        # enough lattice sites to fill the hopper at a solid fraction 0.6, plus 25 %
+        b, a, H = geom.top_half_m, geom.a, geom.height_m
+        v_hop = H / 3.0 * (4 * b * b + 4 * a * a + 4 * a * b)
+        r_lo = float(np.min(pc.radius.sample(2000, np.random.default_rng(0)))) * f
+        r_hi = r_max
+        m3 = (r_hi ** 4 - r_lo ** 4) / (4 * (r_hi - r_lo)) if r_hi > r_lo else r_hi ** 3
+        need = 1.25 * 0.6 * v_hop / (4.0 / 3.0 * math.pi * m3)
+        extension_m = 0.5 * geom.height_m
+        while _lattice_in_hopper(geom, r_max, geom.top_z_m + extension_m,
+                                 np.random.default_rng(0)).shape[0] < need:
+            extension_m += 2.1 * r_max
+    sites = _lattice_in_hopper(geom, r_max, geom.top_z_m + extension_m, rng)
+    radii = pc.radius.sample(sites.shape[0], rng) * f
+    t0 = time.perf_counter()
+    sim, ids = _new_sim(card, geom, floor_half, extension_m, seed, threads, local_damping=0.3,
+                        record_every=500)
+    _fill_laws(sim, ids, card)
+    walls = add_hopper_walls(sim, geom, ids["wall"], 0.5 * r_max, extension_m)
+    sim.add_particles(sites, radii, ids[pc.name])
+    sim._dt_request = None
+    sim.prepare()
+    sim._dt_request = fill_dt_fraction * sim.dt_limit
+    sim.prepare()
+    mg_d = float(sim.mass.sum()) * 9.81 * 2.0 * float(np.mean(sim.rad))
+
+    def settled(s):
+        return s.time > 0.15 and s.kinetic_energy() < 1e-5 * mg_d
+
+    sim.run(duration=fill_max_s, progress=progress, callback=settled)
+    fill_s = sim.time
+    keep = (sim.pos[:, 2] <= geom.top_z_m) & (sim.pos[:, 2] > geom.outlet_z_m - r_max)
+    pos, rad = sim.pos[keep].copy(), sim.rad[keep].copy()
+    order = np.argsort(sim.ids[keep], kind="stable")
+    pos, rad = pos[order], rad[order]
+    # fresh simulation without the extension, particles at rest
+    sim2, ids2 = _new_sim(card, geom, floor_half, 0.0, seed, threads, local_damping=0.3,
+                          record_every=500)
+    _fill_laws(sim2, ids2, card)
+    walls = add_hopper_walls(sim2, geom, ids2["wall"], 0.5 * r_max)
+    sim2.add_particles(pos, rad, ids2[pc.name], check_overlap=False)
+    sim2.prepare()
+    sim2._dt_request = fill_dt_fraction * sim2.dt_limit
+    sim2.prepare()
+    sim2.run(duration=resettle_s)
+    info = {"fill_simulated_s": fill_s + resettle_s, "fill_wall_s": time.perf_counter() - t0,
+            "inserted": int(sites.shape[0]), "kept": int(pos.shape[0]),
+            "plate": walls["plate"].tolist(), "faces": walls["faces"].tolist(),
+            "floor_half_m": floor_half, "r_max_m": r_max, "particle_class": pc.name}
+    return sim2, info
+
+
+def cached_fill(card, opening_m=0.032, scale="paper", seed=0, threads=None, progress=False,
+                use_cache=True, cache=None, **fill_kw):
+    """The settled fill from the cache (checkpoint) or freshly made and stored. Returns
+    (sim, info, hit)."""
+    check_opening(opening_m)
+    _scale_factor(scale)
+    folder = cache if cache is not None else cache_dir()
+    key = _fill_key(card, opening_m, scale, seed, {k: fill_kw[k] for k in sorted(fill_kw)})
+    ck = os.path.join(folder, f"fill_{key}.ckpt")
+    meta = os.path.join(folder, f"fill_{key}.json")
+    if use_cache and os.path.exists(ck) and os.path.exists(meta):
+        with open(meta) as fh:
+            info = json.load(fh)
+        sim = load_checkpoint(ck)
+        sim.threads = threads
+        return sim, info, True
+    sim, info = fill_hopper(card, opening_m, scale, seed, threads, progress, **fill_kw)
+    if use_cache:
+        os.makedirs(folder, exist_ok=True)
+        sim.save_checkpoint(ck)
+        write_text(meta, json.dumps(info, indent=2) + "\n")
+    return sim, info, False
+
+
+# ----------------------------------------------------------------------------- trial
+@dataclass
+class HopperResult:
+    flowed: bool
+    opening_m: float
+    scale: str
+    seed: int
+    discharged_mass_kg: float
+    in_hopper_mass_kg: float
+    lost_mass_kg: float
+    total_mass_kg: float
+    discharged_fraction: float
+    mass_flow_rate_kg_s: float
+    repose_angle_deg: float
+    repose_angle_left_deg: float
+    repose_angle_right_deg: float
+    pile_height_m: float
+    particles: int
+    simulated_s: float
+    wall_s: float
+    fill_wall_s: float
+    cache_hit: bool
+    dt_s: float
+    dt_limit_s: float
+    bonds_installed: int
+    bonds_broken: int
+    lost_particles: int
+    stop_reason: str
+    card_name: str
+    thresholds: dict = field(default_factory=dict)
+    timeseries: object = field(default=None, repr=False)
+    final_sim: object = field(default=None, repr=False)
+
+    def to_dict(self) -> dict:
+        d = {k: v for k, v in asdict(self).items() if k not in ("timeseries", "final_sim")}
+        return d
+
+
+def _apply_card_laws(sim, card) -> None:
+    """Replace materials' laws by the card's (materials keep their ids: same card classes)."""
+    law = card.contact_law()
+    names = [c.name for c in card.classes]
+    ids = {m.name: i for i, m in enumerate(sim.materials)}
+    for c in card.classes:
+        sim.materials[ids[c.name]] = c.material()
+    for i, a in enumerate(names):
+        for b in names[i:]:
+            sim.set_contact(ids[a], ids[b], law)
+        sim.set_contact(ids[a], ids["wall"], card.surface_law("wall"))
+        sim.set_contact(ids[a], ids["tool"], card.surface_law("tool"))
+
+
+def run_hopper_trial(card=None, opening_m: float = 0.032, scale: str = "paper", seed: int = 0,
+                     out: str | None = None, video: bool = False, progress: bool = False,
+                     threads: int | None = None, dt: float | None = None,
+                     dt_fraction: float | None = 0.5, use_cache: bool = True,
+                     cache: str | None = None, noflow_check_s: float = 0.4,
+                     noflow_fraction: float = 0.02, flow_fraction: float = 0.10,
+                     rest_ke_fraction: float = 1e-3, rest_window_s: float = 0.1,
+                     max_s: float = 6.0, record_every_s: float = 0.005,
+                     local_damping: float = 0.0, keep_sim: bool = False) -> HopperResult:
+    """One hopper trial (see the module docstring). ``dt`` (s) overrides ``dt_fraction`` (of the
+    stability limit; None = the engine default 0.2)."""
+    from .card import load_card
+    t_start = time.perf_counter()
+    card = load_card(None) if card is None else card
+    opening_m = check_opening(opening_m)
+    _scale_factor(scale)
+    if video and out is None:
+        raise ValueError("video needs an output folder (out)")
+    sim, info, hit = cached_fill(card, opening_m, scale, seed, threads, progress, use_cache, cache)
+    fill_wall = info["fill_wall_s"] if not hit else 0.0
+    geom = HopperGeometry(opening_m)
+    _apply_card_laws(sim, card)
+    sim.local_damping = float(local_damping)
+    sim._dt_request = None
+    sim.prepare()
+    limit = sim.dt_limit
+    if dt is not None:
+        sim._dt_request = float(dt)
+    elif dt_fraction is not None:
+        sim._dt_request = float(dt_fraction) * limit
+    sim.prepare()
+    sim.record_every = max(1, int(round(record_every_s / sim.dt)))
+    # trial clock starts at 0
+    sim.time, sim.step, sim.records = 0.0, 0, []
+    sim.removed, sim.removed_mass, sim.bonds_broken, sim.bonds_lost_by_separation = 0, 0.0, 0, 0
+    bonds = sim.install_bonds(card.bond_gap_tolerance) if (
+        card.data["contact"]["bond_tensile_N"] > 0 or card.data["contact"]["bond_shear_N"] > 0) else 0
+    sim.set_walls_active(info["plate"], False)
+    total = float(sim.mass.sum())
+    n0 = int(sim.n_particles)
+    r_max = info["r_max_m"]
+    z_cut = geom.outlet_z_m - r_max
+    mg_d = total * 9.81 * 2.0 * float(np.mean(sim.rad))
+    rows = []
+    state = {"reason": "max_time"}
+
+    def watch(s):
+        below = s.pos[:, 2] < z_cut
+        dis = float(s.mass[below].sum())
+        inh = float(s.mass[~below].sum())
+        ke_t = 0.5 * float(np.sum(s.mass * np.sum(s.vel ** 2, axis=1)))
+        rows.append((s.time, dis, inh, s.removed_mass, s.kinetic_energy(), ke_t, s.bonds_intact))
+        left = total - inh
+        if s.time >= noflow_check_s and len(rows) and left < noflow_fraction * total and \
+                abs(s.time - noflow_check_s) < 1.5 * record_every_s:
+            state["reason"] = "no_flow"
+            return True
+        nwin = int(round(rest_window_s / record_every_s))
+        if len(rows) > nwin and s.time > noflow_check_s:
+            if abs(rows[-1 - nwin][2] - inh) <= 1e-3 * total and rows[-1][5] < rest_ke_fraction * mg_d:
+                state["reason"] = "rest"
+                return True
+        return False
+
+    sim.run(duration=max_s, progress=progress, callback=watch)
+    import pandas as pd
+    ts = pd.DataFrame(rows, columns=["t_s", "discharged_mass_kg", "in_hopper_mass_kg",
+                                     "lost_mass_kg", "kinetic_J", "kinetic_translational_J",
+                                     "bonds_intact"])
+    below = sim.pos[:, 2] < z_cut
+    dis = float(sim.mass[below].sum())
+    inh = float(sim.mass[~below].sum())
+    lost = float(sim.removed_mass)
+    frac = (total - inh) / total
+    flowed = bool(frac >= flow_fraction)
+    rate = flow_rate_fit(ts.t_s, ts.discharged_mass_kg + ts.lost_mass_kg) if flowed else 0.0
+    if flowed and below.sum() > 10:
+        ang = geometric_repose_angle(sim.pos[below, 0], sim.pos[below, 2], sim.rad[below])
+    else:
+        ang = {"left_deg": float("nan"), "right_deg": float("nan"), "mean_deg": float("nan"),
+               "height_m": 0.0}
+    res = HopperResult(
+        flowed=flowed, opening_m=opening_m, scale=scale, seed=int(seed), discharged_mass_kg=dis,
+        in_hopper_mass_kg=inh, lost_mass_kg=lost, total_mass_kg=total, discharged_fraction=frac,
+        mass_flow_rate_kg_s=rate, repose_angle_deg=ang["mean_deg"],
+        repose_angle_left_deg=ang["left_deg"], repose_angle_right_deg=ang["right_deg"],
+        pile_height_m=ang["height_m"], particles=n0,
+        simulated_s=float(sim.time), wall_s=time.perf_counter() - t_start, fill_wall_s=fill_wall,
+        cache_hit=hit, dt_s=float(sim.dt), dt_limit_s=float(limit), bonds_installed=int(bonds),
+        bonds_broken=int(sim.bonds_broken + sim.bonds_lost_by_separation),
+        lost_particles=int(sim.removed), stop_reason=state["reason"], card_name=card.name,
+        thresholds={"noflow_check_s": noflow_check_s, "noflow_fraction": noflow_fraction,
+                    "flow_fraction": flow_fraction, "rest_ke_fraction_of_Mgd": rest_ke_fraction,
+                    "rest_window_s": rest_window_s, "max_s": max_s,
+                    "discharged_below_z_m": z_cut, "rate_fit_fraction": [0.2, 0.8]},
+        timeseries=ts, final_sim=sim if keep_sim else None)
+    if out is not None:
+        os.makedirs(out, exist_ok=True)
+        write_csv(os.path.join(out, "discharge.csv"),
+                  ts[["t_s", "discharged_mass_kg", "in_hopper_mass_kg", "kinetic_J", "bonds_intact",
+                      "lost_mass_kg", "kinetic_translational_J"]])
+        write_snapshot_npz(os.path.join(out, "final.npz"), sim)
+        if video:
+            _write_video(out, sim)
+        write_text(os.path.join(out, "result.json"), json.dumps(_jsonable(res.to_dict()), indent=2) + "\n")
+    return res
+
+
+def _jsonable(d):
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, float) and not math.isfinite(v):
+            out[k] = None
+        elif isinstance(v, dict):
+            out[k] = _jsonable(v)
+        else:
+            out[k] = v
+    return out
+
+
+def _write_video(out, sim):
+    try:
+        from . import render  # noqa: F401
+    except ImportError:
+        raise ValueError("--video needs dem.render (the renderer), which is not installed yet") from None
+    raise ValueError("--video: dem.render found but not wired into the hopper trial yet")

@@ -1,0 +1,174 @@
+"""Anchor runs on a small test bed: force signs and phases, the tool-force check on a static
+plate, Albert et al.'s drag scaling for a single rod, tool-spec validation, CLI bad input."""
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from dem import geometry as geo
+from dem.anchor import AnchorConfig, run_anchor
+from dem.bin_fill import run_fill
+from dem.kinematics import PrescribedMotion
+from dem.materials import ContactLaw, Material
+from dem.simulation import Simulation
+from dem.tool_spec import load_tool_spec, spec_from_dict
+from test_bin_fill import _card, _spec
+
+CFG = dict(depth_m=0.02, drag_m=0.05, insert_speed_m_s=0.2, drag_speed_m_s=0.2,
+           retract_speed_m_s=0.2, hold_s=0.03)
+#: measured Albert constant eta = F / (rho_b g d h^2) must lie in this order-of-magnitude band
+ETA_BAND = (1.0, 50.0)
+
+
+@pytest.fixture(scope="module")
+def bed(tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("anchorbed") / "bed.npz")
+    run_fill(out, card=_card(), spec=_spec(), seed=2, threads=1, progress=False)
+    return out
+
+
+@pytest.fixture(scope="module")
+def three_rod_run(bed, tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("anchor3"))
+    summary = run_anchor(out, bed, card=_card(), tool="three_rod", cfg=AnchorConfig(**CFG),
+                         threads=1, progress=False)
+    return out, summary, pd.read_csv(os.path.join(out, "forces.csv"))
+
+
+def test_outputs_and_sampling(three_rod_run):
+    out, summary, f = three_rod_run
+    for name in ("forces.csv", "summary.json", "surface.npz", "surface.png", "forces.png"):
+        assert os.path.exists(os.path.join(out, name)), name
+    for col in ("t_s", "x_m", "z_m", "holding_N", "perpendicular_N", "phase"):
+        assert col in f.columns
+    assert np.all(np.diff(f.t_s) <= 1e-3 + 1e-12)  # >= 1 kHz
+    assert set(f.phase) == {"insert", "drag", "retract", "hold"}
+    for key in ("peak_insertion_N", "mean_holding_N", "peak_holding_N", "holding_buildup_N_per_m",
+                "peak_disengagement_N"):
+        assert math.isfinite(json.load(open(os.path.join(out, "summary.json")))[key])
+    s = np.load(os.path.join(out, "surface.npz"))
+    assert s["before_m"].shape == s["after_m"].shape
+
+
+def test_insertion_force_positive_and_growing(three_rod_run):
+    _, summary, f = three_rod_run
+    ins = f[f.phase == "insert"]
+    depth = summary["surface_z_m"] - ins.z_m  # depth of the reference point below the surface
+    shallow = ins[(depth > 0.003) & (depth < 0.008)].perpendicular_N.mean()
+    deep = ins[depth > 0.015].perpendicular_N.mean()
+    assert deep > 0 and deep > 2.0 * max(shallow, 0.0), (shallow, deep)
+    assert summary["peak_insertion_N"] > 0
+
+
+def test_forces_near_zero_before_contact_and_after_retraction(three_rod_run):
+    _, summary, f = three_rod_run
+    ref = summary["peak_insertion_N"]
+    before = f[(f.phase == "insert") & (f.z_m > summary["surface_z_m"] + 0.008)]
+    after = f[f.phase == "hold"]
+    assert len(before) and len(after)
+    for part in (before, after):
+        assert np.abs(part.holding_N).max() < 0.05 * ref
+        assert np.abs(part.perpendicular_N).max() < 0.05 * ref
+
+
+def test_holding_positive_during_drag(three_rod_run):
+    _, summary, f = three_rod_run
+    drag = f[(f.phase == "drag") & (f.drag_distance_m > 0.005)]
+    assert summary["mean_holding_N"] > 0
+    assert np.mean(drag.holding_N > 0) > 0.9
+
+
+def test_static_plate_force_equals_weight():
+    """A box tool held still; spheres resting on it: the recorded Fz is -(total weight)."""
+    sim = Simulation((-0.05, -0.05, -0.02), (0.05, 0.05, 0.1), record_every=200, threads=1,
+                     local_damping=0.7)
+    g = sim.add_material(Material("g", density=2000.0))
+    steel = sim.add_material(Material("steel", rigid=True))
+    law = ContactLaw("linear", kn=1e4, ks=1e4, restitution=0.3, friction=0.5)
+    sim.set_contact(g, g, law)
+    sim.set_contact(g, steel, law)
+    plate = sim.add_tool("plate", PrescribedMotion.static((0.0, 0.0, 0.0)))
+    sim.add_tool_primitive(plate, geo.BOX, geo.box_row((0, 0, -0.002), (0.03, 0.03, 0.002)), steel)
+    r = 0.002
+    xs = np.arange(-2, 3) * 0.0045
+    pts = np.array([[x, y, r * 1.01] for x in xs for y in xs] +
+                   [[x, y, 3.3 * r] for x in xs[:-1] + 0.00225 for y in xs[:-1] + 0.00225])
+    sim.add_particles(pts, np.full(len(pts), r), g)
+    sim.run(duration=0.4)
+    weight = float(sim.mass.sum()) * 9.81
+    assert sim.removed == 0
+    fz = sim.timeseries().plate_Fz_mean_N.iloc[-1]
+    assert abs(fz + weight) < 0.01 * weight, (fz, weight)
+
+
+def test_single_rod_drag_albert_scaling(bed, tmp_path):
+    """Cohesionless bed (bonds off), slow-ish drag of one vertical rod at depth h: the mean
+    holding force over the second half of the drag ~ eta rho_b g d h^2 with eta O(1-10)."""
+    card = _card().with_values(bond_tensile_N=0.0, bond_shear_N=0.0)
+    cfg = AnchorConfig(**{**CFG, "drag_speed_m_s": 0.1})
+    s = run_anchor(str(tmp_path), bed, card=card, tool="single_rod", cfg=cfg, threads=1,
+                   progress=False, plots=False)
+    f = pd.read_csv(tmp_path / "forces.csv")
+    drag = f[(f.phase == "drag") & (f.drag_distance_m > 0.5 * CFG["drag_m"])]
+    from dem.bin_fill import load_bed
+    b = load_bed(bed)
+    rho_b = 1000.0 * np.sum(4 / 3 * np.pi * b.rad**3) / (b.length * b.width * s["surface_z_m"])
+    eta = drag.holding_N.mean() / (rho_b * 9.81 * 0.0065 * CFG["depth_m"] ** 2)
+    print(f"Albert constant eta = {eta:.3g} (rho_b {rho_b:.0f} kg/m3)")
+    assert ETA_BAND[0] < eta < ETA_BAND[1], eta
+
+
+@pytest.mark.parametrize("patch, field", [
+    ({"primitives": [{"type": "cylinder", "base_m": [0, 0, 0], "axis": [0, 0, 1], "length_m": 0.08,
+                      "diameter_m": -1}]}, "primitives[0].diameter_m"),
+    ({"primitives": [{"type": "cone"}]}, "primitives[0].type"),
+    ({"arrangement": {"kind": "row", "count": 0, "spacing_m": 0.025, "direction": [0, 1, 0]}},
+     "arrangement.count"),
+    ({"arrangement": {"kind": "row", "count": 3, "spacing_m": 0.025}}, "arrangement.direction"),
+    ({"reference_point_m": [0, 0]}, "reference_point_m"),
+    ({"colour": "red"}, "colour"),
+    ({"primitives": [{"type": "box", "centre_m": [0, 0, 0], "half_extents_m": [0.01, 0, 0.01]}]},
+     "primitives[0].half_extents_m"),
+    ({"primitives": [{"type": "stl", "path": "missing.stl"}]}, "primitives[0].path"),
+])
+def test_tool_spec_errors_name_the_field(patch, field):
+    d = json.load(open(os.path.join(os.path.dirname(__file__), "..", "dem", "tools", "three_rod.json")))
+    d.update(patch)
+    with pytest.raises(ValueError, match=f"tool spec field {field.replace('[', '.').replace(']', '.')}"):
+        spec_from_dict(d)
+
+
+def test_builtin_tool_specs():
+    t = load_tool_spec("three_rod")
+    assert len(t.parts) == 3 and abs(t.lowest_z) < 1e-12
+    ys = sorted(rows[0, 1] for _, rows, _ in t.parts)
+    np.testing.assert_allclose(ys, [-0.025, 0.0, 0.025])
+    assert len(load_tool_spec("single_rod").parts) == 1
+    assert load_tool_spec("plate").parts[0][0] == geo.BOX
+    d = json.load(open(os.path.join(os.path.dirname(__file__), "..", "dem", "tools", "single_rod.json")))
+    d["primitives"][0]["caps"] = "round"
+    assert abs(spec_from_dict(d).lowest_z) < 1e-12  # round caps keep the tip at the origin
+
+
+@pytest.mark.parametrize("args, word", [
+    (["fill", "--scale", "huge", "--out", "x.npz"], "scale"),
+    (["fill", "--out", "x.txt"], "--out"),
+    (["anchor", "--orientation", "95", "--out", "o"], "orientation"),
+    (["anchor", "--tool", "no_such_tool", "--out", "o"], "tool spec"),
+    (["anchor", "--bed", "missing.npz", "--out", "o"], "bed file"),
+    (["anchor", "--drag-speed", "-1", "--out", "o"], "drag_speed"),
+    (["anchor", "--orientation", "abc", "--out", "o"], "orientation"),
+])
+def test_cli_bad_input_exit_2(args, word, tmp_path):
+    p = subprocess.run([sys.executable, "-m", "dem.cli", *args], capture_output=True, text=True,
+                       cwd=tmp_path, timeout=60)
+    assert p.returncode == 2, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and word in lines[0], p.stderr

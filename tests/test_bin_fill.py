@@ -1,0 +1,138 @@
+"""Layered bin fill: surface height, containment, resume, bed files (small test scale).
+
+The test card keeps the seed card's contact law but uses larger radii (fine 2-3 mm, coarse 3-4
+mm) so the time step is ~2.8x the seed card's and a 12 x 5 cm bin needs only 1,300 particles.
+"""
+from __future__ import annotations
+
+import copy
+import os
+
+import numpy as np
+import pytest
+
+from dem.bin_fill import FillSpec, load_bed, run_fill, spec_for_scale, surface_height
+from dem.card import card_from_dict, load_card
+
+#: packing fraction assumed for the expected surface height (poured frictional spheres in a
+#: small bin, surface = mean of column tops): bulk density = PHI x solid density
+PHI = 0.55
+HEIGHT_TOL = 0.12  # relative
+
+
+def _card():
+    d = copy.deepcopy(load_card(None).data)
+    d["classes"][0]["radius"] = {"kind": "uniform", "r_min_m": 0.002, "r_max_m": 0.003}
+    d["classes"][1]["radius"] = {"kind": "uniform", "r_min_m": 0.003, "r_max_m": 0.004}
+    return card_from_dict(d)
+
+
+def _spec(**kw):
+    base = dict(length_m=0.12, width_m=0.05, layers=[("coarse", 300), ("fine", 1000)],
+                gen_lo_m=0.04, gen_hi_m=0.10, scale="test", max_settle_s=0.5)
+    base.update(kw)
+    return FillSpec(**base)
+
+
+@pytest.fixture(scope="module")
+def filled(tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("fill") / "bed.npz")
+    summary = run_fill(out, card=_card(), spec=_spec(), seed=3, threads=1, progress=False)
+    return out, summary
+
+
+def test_surface_height_matches_mass_over_bulk_density(filled):
+    out, summary = filled
+    bed = load_bed(out, _card())
+    mass = np.sum(1000.0 * 4.0 / 3.0 * np.pi * bed.rad**3)
+    expected = mass / (PHI * 1000.0 * bed.length * bed.width)
+    h = surface_height(bed.pos, bed.rad, bed.length, bed.width)
+    assert abs(h - expected) / expected < HEIGHT_TOL, (h, expected)
+    assert summary["particles"] + summary["removed_above_rim"] == 1300
+
+
+def test_no_particle_outside_the_bin(filled):
+    out, _ = filled
+    bed = load_bed(out)
+    slack = 0.05 * bed.rad  # overlap with a wall allowed up to 5 % of a radius
+    assert np.all(np.abs(bed.pos[:, 0]) + bed.rad - slack <= 0.5 * bed.length)
+    assert np.all(np.abs(bed.pos[:, 1]) + bed.rad - slack <= 0.5 * bed.width)
+    assert np.all(bed.pos[:, 2] - bed.rad + slack >= 0.0)
+    assert np.all(bed.pos[:, 2] <= bed.height)
+
+
+def test_layers_in_order_and_at_rest(filled):
+    out, summary = filled
+    bed = load_bed(out)
+    coarse = bed.class_index == bed.class_names.index("coarse")
+    # the coarse layer was settled first: its mean height is below the fine layer's
+    assert bed.pos[coarse, 2].mean() < bed.pos[~coarse, 2].mean()
+    # the finished bed is at rest: the last layer's settling met the criterion (the coarse
+    # layer alone may stop at the 0.5 s cap a few times above it: free rollers, see README)
+    last = summary["layers"][-1]
+    assert last["rested"] and last["kinetic_J"] < last["rest_threshold_J"], last
+
+
+def test_bed_refuses_another_particle_set(filled):
+    out, _ = filled
+    with pytest.raises(ValueError, match="another particle set"):
+        load_bed(out, load_card(None))
+
+
+def test_rim_cut_and_resume(tmp_path):
+    """Over-full bin: particles above the rim are removed and counted; a second call with the
+    same arguments resumes (here: finds the bed complete) without recomputing."""
+    out = str(tmp_path / "over.npz")
+    spec = _spec(length_m=0.04, width_m=0.04, height_m=0.015, layers=[("coarse", 60)],
+                     gen_lo_m=0.03, gen_hi_m=0.06)
+    s1 = run_fill(out, card=_card(), spec=spec, seed=1, threads=1, progress=False)
+    assert s1["removed_above_rim"] > 0
+    bed = load_bed(out)
+    assert bed.pos.shape[0] == 60 - s1["removed_above_rim"]
+    assert np.all(bed.pos[:, 2] <= 0.015)
+    assert not os.path.exists(out + ".fill.ckpt")
+    msgs = []
+    s2 = run_fill(out, card=_card(), spec=spec, seed=1, threads=1, progress=False, log=msgs.append)
+    assert s2 == s1 and "already complete" in msgs[0]
+
+
+def test_resume_from_layer_checkpoint(tmp_path):
+    out = str(tmp_path / "two.npz")
+    spec = _spec(length_m=0.04, width_m=0.04, layers=[("coarse", 30), ("coarse", 30)],
+                     gen_lo_m=0.02, gen_hi_m=0.05, max_settle_s=0.2)
+    card = _card()
+    full = run_fill(str(tmp_path / "ref.npz"), card=card, spec=spec, seed=5, threads=1, progress=False)
+    # simulate an interruption after layer 0: run only the first layer into the checkpoint
+    import dem.bin_fill as bf
+    orig = bf._fill_layer
+    calls = []
+
+    def one_layer(*a, **k):
+        if calls:
+            raise KeyboardInterrupt
+        calls.append(1)
+        return orig(*a, **k)
+
+    bf._fill_layer = one_layer
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            run_fill(out, card=card, spec=spec, seed=5, threads=1, progress=False)
+    finally:
+        bf._fill_layer = orig
+    assert os.path.exists(out + ".fill.ckpt") and not os.path.exists(out)
+    msgs = []
+    resumed = run_fill(out, card=card, spec=spec, seed=5, threads=1, progress=False, log=msgs.append)
+    assert "resuming" in msgs[0]
+    a, b = load_bed(out), load_bed(str(tmp_path / "ref.npz"))
+    np.testing.assert_array_equal(a.pos, b.pos)  # bitwise: same as the uninterrupted fill
+    assert resumed["particles"] == full["particles"]
+
+
+def test_scale_presets():
+    assert sum(n for _, n in spec_for_scale("paper").layers) == 100000
+    q = spec_for_scale("quick")
+    assert sum(n for _, n in q.layers) == 5000 and (q.length_m, q.width_m) == (0.16, 0.08)
+    with pytest.raises(ValueError, match="scale"):
+        spec_for_scale("huge")
+    with pytest.raises(ValueError, match="dt_fraction"):
+        _spec(dt_fraction=2.0).validate()

@@ -1,0 +1,157 @@
+"""Hopper trial (quick scale) and the geometric repose angle.
+
+Quick scale: the seed's hopper with radii x2 (a few hundred particles), one thread.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from dem.card import load_card
+from dem.hopper import (HopperGeometry, flow_rate_fit, geometric_repose_angle,
+                        run_hopper_trial)
+
+RESULT_KEYS = {"flowed", "opening_m", "discharged_mass_kg", "total_mass_kg", "mass_flow_rate_kg_s",
+               "repose_angle_deg", "repose_angle_left_deg", "repose_angle_right_deg", "particles",
+               "simulated_s", "wall_s", "dt_s", "bonds_installed", "bonds_broken", "lost_particles"}
+
+
+def synthetic_cone(angle_deg, R=0.06, n=4000, seed=0, r_min=0.001, r_max=0.0025):
+    """Spheres lying on the lateral surface of a cone of base radius R (centres one radius
+    inside along the surface normal), uniform over the surface."""
+    rng = np.random.default_rng(seed)
+    th = math.radians(angle_deg)
+    rho = R * np.sqrt(rng.uniform(0, 1, n))
+    phi = rng.uniform(0, 2 * math.pi, n)
+    r = rng.uniform(r_min, r_max, n)
+    zs = math.tan(th) * (R - rho)
+    rc = rho - r * math.sin(th)
+    zc = zs - r * math.cos(th)
+    ok = zc >= r
+    return rc[ok] * np.cos(phi[ok]), zc[ok], r[ok]
+
+
+@pytest.mark.parametrize("angle", [30.0, 40.0])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_repose_angle_of_synthetic_cone(angle, seed):
+    x, z, r = synthetic_cone(angle, seed=seed)
+    res = geometric_repose_angle(x, z, r)
+    assert abs(res["left_deg"] - angle) < 1.0
+    assert abs(res["right_deg"] - angle) < 1.0
+    assert res["left_points"] >= 5 and res["right_points"] >= 5
+
+
+def test_repose_angle_ignores_stray_particles_and_sees_asymmetry():
+    x, z, r = synthetic_cone(35.0, seed=2)
+    # one flank steeper: stretch the right side's x by 0.7 -> atan(tan35/0.7) = 45 deg
+    x = np.where(x > 0, 0.7 * x, x)
+    # stray particles far away on the floor (beyond the toe) must not matter
+    xs = np.concatenate([x, [0.15, 0.16, -0.2]])
+    zs = np.concatenate([z, [0.0015] * 3])
+    rs = np.concatenate([r, [0.0015] * 3])
+    res = geometric_repose_angle(xs, zs, rs)
+    assert abs(res["left_deg"] - 35.0) < 1.0
+    assert abs(res["right_deg"] - math.degrees(math.atan(math.tan(math.radians(35)) / 0.7))) < 1.5
+
+
+def test_flow_rate_fit_recovers_slope():
+    t = np.linspace(0, 1, 101)
+    m = np.clip(0.2 * (t - 0.1), 0, 0.1)
+    assert flow_rate_fit(t, m) == pytest.approx(0.2, rel=1e-9)
+
+
+def test_geometry_is_the_seed_hopper():
+    g = HopperGeometry(0.032)
+    assert g.height_m == pytest.approx(0.024 * math.tan(math.radians(60)))
+    assert g.top_z_m == pytest.approx(0.16 + g.height_m)
+    # face inclination 60 deg from horizontal
+    f = g.faces()[0]
+    run = f[2] - f[1]
+    assert math.degrees(math.atan2(run[2], run[0])) == pytest.approx(60.0)
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    return os.path.join(str(tmp_path_factory.mktemp("regolith_cache")), "hopper")
+
+
+@pytest.fixture(scope="module")
+def wide(cache):
+    return run_hopper_trial(load_card(None), 0.05, "quick", seed=0, threads=1, cache=cache,
+                            keep_sim=True, max_s=1.5)
+
+
+def test_wide_opening_flows_and_conserves_mass(wide):
+    r = wide
+    assert r.flowed and r.discharged_fraction > 0.9
+    assert r.mass_flow_rate_kg_s > 0.05
+    sim = r.final_sim
+    in_domain = float(sim.mass.sum())
+    assert in_domain + sim.removed_mass == pytest.approx(r.total_mass_kg, rel=1e-12)
+    assert abs(r.in_hopper_mass_kg + r.discharged_mass_kg + r.lost_mass_kg - r.total_mass_kg) \
+        <= 1e-12 * r.total_mass_kg
+    ts = r.timeseries
+    assert np.all(np.diff(ts.in_hopper_mass_kg) <= 1e-15)  # the hopper only empties
+    assert r.bonds_installed > 0
+
+
+def test_narrow_opening_with_strong_bonds_does_not_flow(cache):
+    card = load_card(None).with_values(bond_tensile_N=0.2, bond_shear_N=0.2)
+    r = run_hopper_trial(card, 0.013, "quick", seed=0, threads=1, cache=cache)
+    assert not r.flowed
+    assert r.stop_reason == "no_flow"
+    assert r.simulated_s < 0.5          # stopped early
+    assert r.discharged_fraction < 0.02
+    assert r.mass_flow_rate_kg_s == 0.0
+
+
+def test_cache_hit_reproduces_uncached(cache, wide):
+    card = load_card(None)
+    hit = run_hopper_trial(card, 0.05, "quick", seed=0, threads=1, cache=cache, max_s=1.5)
+    assert hit.cache_hit and not wide.cache_hit
+    a, b = wide.to_dict(), hit.to_dict()
+    for k in ("wall_s", "fill_wall_s", "cache_hit"):
+        a.pop(k), b.pop(k)
+    assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+
+
+def _cli(args, env_cache):
+    env = dict(os.environ, REGOLITH_CACHE=env_cache)
+    return subprocess.run([sys.executable, "-m", "dem.cli", *args], capture_output=True, text=True,
+                          env=env, timeout=300)
+
+
+def test_cli_result_json(tmp_path, cache):
+    out = tmp_path / "h"
+    p = _cli(["hopper", "--scale", "quick", "--opening", "0.05", "--threads", "1", "--out", str(out)],
+             os.path.dirname(cache))  # REGOLITH_CACHE/hopper = the module's cache: a cache hit
+    assert p.returncode == 0, p.stderr
+    d = json.loads((out / "result.json").read_text())
+    assert RESULT_KEYS <= set(d)
+    assert d["flowed"] is True
+    assert d["opening_m"] == 0.05
+    assert 0.01 < d["total_mass_kg"] < 0.2           # kg, not g
+    assert 1e-6 < d["dt_s"] < 1e-3                   # s
+    assert 0 < d["mass_flow_rate_kg_s"] < 5.0
+    assert d["particles"] > 100
+    import pandas as pd
+    ts = pd.read_csv(out / "discharge.csv")
+    assert {"t_s", "discharged_mass_kg", "in_hopper_mass_kg", "kinetic_J", "bonds_intact"} <= set(ts)
+    npz = np.load(out / "final.npz")
+    assert npz["pos_m"].shape[1] == 3
+
+
+@pytest.mark.parametrize("args,name", [(["--opening", "-1"], "opening"),
+                                       (["--opening", "0.09"], "opening"),
+                                       (["--scale", "huge"], "scale")])
+def test_cli_bad_input(tmp_path, args, name):
+    p = _cli(["hopper", *args, "--out", str(tmp_path / "x")], str(tmp_path / "c"))
+    assert p.returncode == 2
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and name in lines[0]

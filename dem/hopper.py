@@ -11,8 +11,8 @@ Fill (cached): particles are placed on a jittered cubic lattice (spacing 2.1 r_m
 hopper and in a vertical square extension above its top (4 vertical polygons), and settled under
 gravity with the outlet closed, with a canonical fill law that does not depend on the card's
 contact values (linear kn = ks = 1e4 N/m, friction 0.5, wall friction 0.3, restitution 0.3, local
-damping 0.3 while filling, no bonds), until the kinetic energy drops below
-``1e-5 M g d_mean`` (or ``fill_max_s``). Particles whose centre lies above the top rim are then
+damping 0.3 while filling, no bonds, time step 0.8 x the stability limit), until the kinetic
+energy drops below ``1e-4 M g d_mean`` (or ``fill_max_s``). Particles whose centre lies above the top rim are then
 dropped, the extension is removed, the kept particles are re-created at rest in a fresh
 simulation and settled for ``resettle_s`` with the outlet closed. That state is saved as a
 checkpoint in the cache folder (``$REGOLITH_CACHE/hopper`` or ``~/.cache/regolith-anchor/hopper``)
@@ -58,7 +58,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from . import geometry as geo
-from .io import load_checkpoint, write_csv, write_snapshot_npz, write_text
+from .io import atomic_open, load_checkpoint, write_csv, write_snapshot_npz, write_text
 from .materials import ContactLaw
 from .simulation import Simulation
 
@@ -69,7 +69,7 @@ QUICK_RADIUS_FACTOR = 2.0   #: quick scale: radii x this factor
 SCALES = ("paper", "quick")
 FILL_LAW = dict(kn=1e4, ks=1e4, restitution=0.3, friction=0.5)
 FILL_WALL_FRICTION = 0.3
-FILL_VERSION = 1            #: bump when the fill procedure changes (invalidates the cache)
+FILL_VERSION = 3            #: bump when the fill procedure changes (invalidates the cache)
 
 
 # ----------------------------------------------------------------------------- geometry
@@ -271,7 +271,7 @@ def _new_sim(card, geom, floor_half, extension, seed, threads, dt=None, local_da
 
 def fill_hopper(card, opening_m=0.032, scale="paper", seed=0, threads=None, progress=False,
                 extension_m=None, fill_max_s=1.5, resettle_s=0.1, floor_half=0.15,
-                fill_dt_fraction=0.5) -> tuple[Simulation, dict]:
+                fill_dt_fraction=0.8) -> tuple[Simulation, dict]:
     """Fill and settle the hopper (outlet closed). Returns (sim, info)."""
     geom = HopperGeometry(check_opening(opening_m))
     f = _scale_factor(scale)
@@ -305,7 +305,7 @@ def fill_hopper(card, opening_m=0.032, scale="paper", seed=0, threads=None, prog
     mg_d = float(sim.mass.sum()) * 9.81 * 2.0 * float(np.mean(sim.rad))
 
     def settled(s):
-        return s.time > 0.15 and s.kinetic_energy() < 1e-5 * mg_d
+        return s.time > 0.15 and s.kinetic_energy() < 1e-4 * mg_d
 
     sim.run(duration=fill_max_s, progress=progress, callback=settled)
     fill_s = sim.time
@@ -470,7 +470,22 @@ def run_hopper_trial(card=None, opening_m: float = 0.032, scale: str = "paper", 
                 return True
         return False
 
-    sim.run(duration=max_s, progress=progress, callback=watch)
+    rec = None
+    if video:
+        os.makedirs(out, exist_ok=True)
+        rec = make_recorder(out, geom, info["floor_half_m"])
+        rec(sim)
+
+    def callback(s):
+        if rec is not None:
+            rec(s)
+        return watch(s)
+
+    try:
+        sim.run(duration=max_s, progress=progress, callback=callback)
+    finally:
+        if rec is not None:
+            rec.close()
     import pandas as pd
     ts = pd.DataFrame(rows, columns=["t_s", "discharged_mass_kg", "in_hopper_mass_kg",
                                      "lost_mass_kg", "kinetic_J", "kinetic_translational_J",
@@ -509,7 +524,13 @@ def run_hopper_trial(card=None, opening_m: float = 0.032, scale: str = "paper", 
                       "lost_mass_kg", "kinetic_translational_J"]])
         write_snapshot_npz(os.path.join(out, "final.npz"), sim)
         if video:
-            _write_video(out, sim)
+            from .render import render_simulation
+            import cv2
+            img = render_simulation(sim, rec.camera, floor_z=0.0)
+            ok, buf = cv2.imencode(".png", img)
+            if ok:
+                with atomic_open(os.path.join(out, "final_side.png"), "wb") as fh:
+                    fh.write(buf.tobytes())
         write_text(os.path.join(out, "result.json"), json.dumps(_jsonable(res.to_dict()), indent=2) + "\n")
     return res
 
@@ -526,9 +547,15 @@ def _jsonable(d):
     return out
 
 
-def _write_video(out, sim):
+def make_recorder(out: str, geom: HopperGeometry, floor_half: float, fps: float = 30.0,
+                  every_s: float | None = None, image_size=(960, 720)):
+    """Side-view (x-z, looking along +y) film of the trial: ``out/hopper.mp4`` (+ sidecar JSON),
+    real time by default (one frame every 1/fps s of simulated time)."""
     try:
-        from . import render  # noqa: F401
+        from .render import Camera, VideoRecorder
     except ImportError:
-        raise ValueError("--video needs dem.render (the renderer), which is not installed yet") from None
-    raise ValueError("--video: dem.render found but not wired into the hopper trial yet")
+        raise ValueError("--video needs dem.render (the renderer), which is not available") from None
+    half = min(floor_half, 0.12)
+    cam = Camera.framing((-half, -0.05, 0.0), (half, 0.05, geom.top_z_m + 0.01), image_size=image_size)
+    return VideoRecorder(os.path.join(out, "hopper.mp4"), cam, fps=fps,
+                         every_s=every_s if every_s else 1.0 / fps, floor_z=0.0)

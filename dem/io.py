@@ -83,7 +83,7 @@ def write_snapshot_npz(path: str, sim) -> None:
                  omega_rad_s=sim.omg, radius_m=sim.rad, mass_kg=sim.mass, material=sim.mat)
 
 
-_TRANSIENT = ("pair_out", "cand_out", "disp2")
+_TRANSIENT = ("pair_out", "pair_active", "cand_out", "disp2")
 
 
 def save_checkpoint(path: str, sim) -> None:
@@ -110,6 +110,7 @@ def load_checkpoint(path: str):
     sim.__dict__.update(blob["state"])
     if hasattr(sim, "pair_i"):
         sim.pair_out = np.zeros((sim.pair_i.size, 9))
+        sim.pair_active = np.ones(sim.pair_i.size, dtype=np.int8)  # first step recomputes all
         sim.cand_out = np.zeros((sim.cand_p.size, 6))
         sim.disp2 = np.zeros(sim.n_particles)
     return sim

@@ -28,8 +28,11 @@ STATUS_NONFINITE = 2
 
 @njit(cache=True, parallel=True)
 def pair_forces(pos, vel, omg, rad, mass, mat, pair_i, pair_j, hist, bond_state, bond_ref,
-                table, dt, out, broken):
-    """Forces of every listed pair into ``out``; ``broken[p]`` = 1 when a bond broke."""
+                table, dt, out, broken, active):
+    """Forces of every listed pair into ``out``; ``broken[p]`` = 1 when a bond broke.
+
+    ``active[p]`` = 1 when the pair interacts this step (its ``out`` row is valid); pairs that are
+    apart skip all writes except the one that clears their history when they separate."""
     npairs = pair_i.shape[0]
     for p in prange(npairs):
         i = pair_i[p]
@@ -44,11 +47,12 @@ def pair_forces(pos, vel, omg, rad, mass, mat, pair_i, pair_j, hist, bond_state,
         if has_bonds:
             broken[p] = 0
         if d2 >= rsum * rsum and not intact:
-            for k in range(6):
-                hist[p, k] = 0.0
-            for k in range(9):
-                out[p, k] = 0.0
+            if active[p] != 0:
+                for k in range(6):
+                    hist[p, k] = 0.0
+                active[p] = 0
             continue
+        active[p] = 1
         d = math.sqrt(d2)
         nx = dx / d
         ny = dy / d
@@ -118,7 +122,7 @@ def _mesh_duplicate(i, c, cand_start, cand_prim, ptypes, world, prim_group, prim
 
 @njit(cache=True, parallel=True)
 def gather_forces(pos, vel, omg, rad, mass, mat, force, torque, gravity, local_damping,
-                  pair_start, jstart, jlist, pair_out,
+                  pair_start, jstart, jlist, pair_out, pair_active,
                   cand_start, cand_prim, cand_hist, cand_out, ptypes, world, prim_mat,
                   prim_owner, prim_group, prim_active, tool_x, tool_v, tool_w, table, dt,
                   inv_mass, inv_inertia):
@@ -135,6 +139,8 @@ def gather_forces(pos, vel, omg, rad, mass, mat, force, torque, gravity, local_d
         ty = 0.0
         tz = 0.0
         for p in range(pair_start[i], pair_start[i + 1]):
+            if pair_active[p] == 0:
+                continue
             fx += pair_out[p, 0]
             fy += pair_out[p, 1]
             fz += pair_out[p, 2]
@@ -143,6 +149,8 @@ def gather_forces(pos, vel, omg, rad, mass, mat, force, torque, gravity, local_d
             tz += pair_out[p, 5]
         for q in range(jstart[i], jstart[i + 1]):
             p = jlist[q]
+            if pair_active[p] == 0:
+                continue
             fx -= pair_out[p, 0]
             fy -= pair_out[p, 1]
             fz -= pair_out[p, 2]
@@ -294,15 +302,15 @@ def accumulate_tool_loads(tool_cands, cand_prim, prim_owner, cand_out, last, tot
 def prime_forces(state, pairs, cands, prims, tools, table, params, counters):
     """Forces and torques at the current positions without a step (dt = 0: no history change)."""
     pos, vel, omg, force, torque, rad, mass, inv_mass, inv_inertia, mat, pos_ref, disp2 = state
-    pair_start, pair_i, pair_j, jstart, jlist, hist, bond_state, bond_ref, pair_out, broken = pairs
+    pair_start, pair_i, pair_j, jstart, jlist, hist, bond_state, bond_ref, pair_out, broken, active = pairs
     cand_start, cand_prim, cand_hist, cand_out, tool_cands = cands
     ptypes, body, world, prim_mat, prim_owner, prim_group, prim_active = prims
     tool_R, tool_x, tool_v, tool_w, tool_disp, tool_last, tool_total = tools
     update_tool_primitives(ptypes, body, world, prim_owner, tool_R[0], tool_x[0])
     pair_forces(pos, vel, omg, rad, mass, mat, pair_i, pair_j, hist, bond_state, bond_ref,
-                table, 0.0, pair_out, broken)
+                table, 0.0, pair_out, broken, active)
     gather_forces(pos, vel, omg, rad, mass, mat, force, torque, params[0:3], params[3],
-                  pair_start, jstart, jlist, pair_out, cand_start, cand_prim, cand_hist,
+                  pair_start, jstart, jlist, pair_out, active, cand_start, cand_prim, cand_hist,
                   cand_out, ptypes, world, prim_mat, prim_owner, prim_group, prim_active,
                   tool_x[0], tool_v[0], tool_w[0], table, 0.0, inv_mass, inv_inertia)
     for p in range(broken.shape[0]):
@@ -318,7 +326,7 @@ def advance(nsteps, resume_after_rebuild, dt, state, pairs, cands, prims, tools,
     already drifted; rebuild, then call again with ``resume_after_rebuild=True``.
     """
     pos, vel, omg, force, torque, rad, mass, inv_mass, inv_inertia, mat, pos_ref, disp2 = state
-    pair_start, pair_i, pair_j, jstart, jlist, hist, bond_state, bond_ref, pair_out, broken = pairs
+    pair_start, pair_i, pair_j, jstart, jlist, hist, bond_state, bond_ref, pair_out, broken, active = pairs
     cand_start, cand_prim, cand_hist, cand_out, tool_cands = cands
     ptypes, body, world, prim_mat, prim_owner, prim_group, prim_active = prims
     tool_R, tool_x, tool_v, tool_w, tool_disp, tool_last, tool_total = tools
@@ -338,9 +346,9 @@ def advance(nsteps, resume_after_rebuild, dt, state, pairs, cands, prims, tools,
                 return s, STATUS_REBUILD, -1
         update_tool_primitives(ptypes, body, world, prim_owner, tool_R[s], tool_x[s])
         pair_forces(pos, vel, omg, rad, mass, mat, pair_i, pair_j, hist, bond_state, bond_ref,
-                    table, dt, pair_out, broken)
+                    table, dt, pair_out, broken, active)
         gather_forces(pos, vel, omg, rad, mass, mat, force, torque, gravity, local_damping,
-                      pair_start, jstart, jlist, pair_out, cand_start, cand_prim, cand_hist,
+                      pair_start, jstart, jlist, pair_out, active, cand_start, cand_prim, cand_hist,
                       cand_out, ptypes, world, prim_mat, prim_owner, prim_group, prim_active,
                       tool_x[s], tool_v[s], tool_w[s], table, dt, inv_mass, inv_inertia)
         for p in range(broken.shape[0]):

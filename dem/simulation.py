@@ -346,6 +346,7 @@ class Simulation:
         self.pair_start, self.pair_i, self.pair_j, self.pair_hist = start, pi, pj, hist
         self.jstart, self.jlist = transpose_pairs(n, pj)
         self.pair_out = np.zeros((pj.size, 9))
+        self.pair_active = np.ones(pj.size, dtype=np.int8)
         self.broken = np.zeros(pj.size if self.has_bonds else 0, dtype=np.int8)
         # wall candidates, sorted by particle then primitive
         nprim = max(len(self.walls), 1)
@@ -463,7 +464,7 @@ class Simulation:
         state = (self.pos, self.vel, self.omg, self.force, self.torque, self.rad, self.mass,
                  self.inv_mass, self.inv_inertia, self.mat, self.pos_ref, self.disp2)
         pairs = (self.pair_start, self.pair_i, self.pair_j, self.jstart, self.jlist, self.pair_hist,
-                 self.bond_state, self.bond_ref, self.pair_out, self.broken)
+                 self.bond_state, self.bond_ref, self.pair_out, self.broken, self.pair_active)
         cands = (self.cand_start, self.cand_k, self.cand_hist, self.cand_out, self.tool_cands)
         prims = (self.walls.ptypes, self.walls.body, self.walls.world, self.walls.material,
                  self.walls.owner, self.walls.group, self.walls.active)

@@ -64,8 +64,41 @@ def _run_measure(a: argparse.Namespace) -> int:
     return 0
 
 
+def _add_fit(p):
+    from .fit import add_fit_arguments
+    add_fit_arguments(p)
+
+
+def _run_fit(a):
+    from .fit import run_fit
+    return run_fit(a)
+
+
+def _add_worker(p):
+    from .fit import add_worker_arguments
+    add_worker_arguments(p)
+
+
+def _run_worker(a):
+    from .fit import run_worker
+    return run_worker(a)
+
+
+def _add_report(p):
+    from .report import add_report_arguments
+    add_report_arguments(p)
+
+
+def _run_report(a):
+    from .report import run_report
+    return run_report(a)
+
+
 SUBCOMMANDS = {
     "measure": ("measure a hopper-test video or still", _add_measure, _run_measure),
+    "fit": ("fit DEM contact parameters to a hopper-test video (optuna study)", _add_fit, _run_fit),
+    "worker": ("join a calibration study in a shared storage and run its trials", _add_worker, _run_worker),
+    "report": ("write an HTML report of a calibration study", _add_report, _run_report),
 }
 
 
@@ -96,6 +129,9 @@ def main(argv=None) -> int:
             msg = f"OpenCV could not process the input: {msg[:200]}"
         sys.stderr.write(f"calib {a.command}: error: {msg}\n")
         return 2
+    except KeyboardInterrupt:
+        sys.stderr.write(f"calib {a.command}: interrupted\n")
+        return 130
     except BrokenPipeError:  # e.g. `calib measure ... --json | head`
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())

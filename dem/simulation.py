@@ -28,13 +28,17 @@ from .contact import BOND_BROKEN, BOND_INTACT
 from .errors import SimulationError, require_finite_array, require_nonnegative, require_positive
 from .kernels import STATUS_NONFINITE, STATUS_REBUILD, advance, prime_forces
 from .kinematics import PrescribedMotion
-from .materials import (COL_DEFINED, COL_KN, COL_MODEL, MODEL_LINEAR, ContactLaw, Material,
+from .materials import (COL_DEFINED, COL_KN, COL_KS, COL_MODEL, MODEL_LINEAR, ContactLaw, Material,
                         pair_table, rayleigh_time)
 from .neighbors import CellGrid, bin_particles, half_pair_list, match_sorted_keys, transpose_pairs
 from .walls import PrimitiveTable, wall_candidates
 
 #: default fraction of the stability limit used when no time step is given
-DEFAULT_SAFETY = 0.2
+DEFAULT_SAFETY = 0.5
+#: coordination number assumed by the linear stability limit (dense packing)
+DESIGN_COORDINATION = 6.0
+#: tangential spring against the reduced mass 2/7 m* of a rolling sphere pair: k_eff = 3.5 ks
+TANGENTIAL_MASS_FACTOR = 3.5
 #: a Hertz time step may not exceed this fraction of the Rayleigh time of the smallest particle
 HERTZ_LIMIT_FRACTION_OF_RAYLEIGH = 0.3
 #: initial overlaps above this fraction of the smaller radius are refused
@@ -188,9 +192,13 @@ class Simulation:
     def stable_time_step(self) -> float:
         """Stability limit (s) of the explicit integration for the current particles and laws.
 
-        Linear contacts: sqrt(m_min / k_max) (PFC's critical step: the smallest particle on the
-        stiffest spring; ~0.7 of the single-contact Verlet bound 2 sqrt(m*/k)). Hertz contacts:
-        0.3 x the Rayleigh time of the smallest particle of each Hertz material.
+        Linear contacts: ``sqrt(2 m_min / (Z k_eff))`` with ``k_eff = max(kn, 3.5 ks)`` and
+        ``Z = 6``. A sphere in a packing with Z contacts has its highest vibration frequency below
+        ``sqrt(2 Z k / m)`` (Gershgorin bound of the stiffness matrix), and the tangential spring acts
+        on the reduced mass 2/7 m* once rotation is included (hence 3.5 ks); velocity Verlet is stable
+        for ``dt < 2 / omega_max``. Z = 6 is a dense packing's mean coordination. For kn = ks this is
+        0.31 sqrt(m_min / kn): dense damped packings were seen to gain energy at 0.4-0.5
+        sqrt(m/kn). Hertz contacts: 0.3 x the Rayleigh time of the smallest particle.
         """
         if self.n_particles == 0:
             raise ValueError("add particles before asking for the time step")
@@ -205,8 +213,8 @@ class Simulation:
                 if row[COL_DEFINED] == 0:
                     continue
                 if row[COL_MODEL] == MODEL_LINEAR:
-                    k = max(row[COL_KN], row[2])
-                    limit = min(limit, math.sqrt(m_min / k))
+                    k_eff = max(row[COL_KN], TANGENTIAL_MASS_FACTOR * row[COL_KS])
+                    limit = min(limit, math.sqrt(2.0 * m_min / (DESIGN_COORDINATION * k_eff)))
                 else:
                     mat = self.materials[int(mi)]
                     limit = min(limit, HERTZ_LIMIT_FRACTION_OF_RAYLEIGH * rayleigh_time(mat, r_min))

@@ -22,7 +22,8 @@ from dem.tool_spec import load_tool_spec, spec_from_dict
 from test_bin_fill import _card, _spec
 
 CFG = dict(depth_m=0.02, drag_m=0.05, insert_speed_m_s=0.2, drag_speed_m_s=0.2,
-           retract_speed_m_s=0.2, hold_s=0.03)
+           retract_speed_m_s=0.2, hold_s=0.03,
+           clearance_m=0.015)
 #: measured Albert constant eta = F / (rho_b g d h^2) must lie in this order-of-magnitude band
 ETA_BAND = (1.0, 50.0)
 
@@ -70,7 +71,7 @@ def test_insertion_force_positive_and_growing(three_rod_run):
 def test_forces_near_zero_before_contact_and_after_retraction(three_rod_run):
     _, summary, f = three_rod_run
     ref = summary["peak_insertion_N"]
-    before = f[(f.phase == "insert") & (f.z_m > summary["surface_z_m"] + 0.008)]
+    before = f[(f.phase == "insert") & (f.z_m > summary["surface_z_m"] + 0.011)]
     after = f[f.phase == "hold"]
     assert len(before) and len(after)
     for part in (before, after):

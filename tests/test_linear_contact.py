@@ -156,7 +156,8 @@ def test_nan_positions():
 
 
 def test_dt_above_stability_limit_names_the_limit():
-    limit = math.sqrt(MASS / KN)  # documented linear limit sqrt(m_min / k_max)
+    # documented linear limit sqrt(2 m_min / (Z k_eff)), Z = 6, k_eff = max(kn, 3.5 ks)
+    limit = math.sqrt(2.0 * MASS / (6.0 * 3.5 * KN))
     sim = Simulation((-0.05, -0.05, -0.05), (0.05, 0.05, 0.05), dt=2.0 * limit, threads=1)
     s = sim.add_material(Material("s", density=RHO))
     sim.set_contact(s, s, ContactLaw("linear", kn=KN, ks=KN))

@@ -1,0 +1,380 @@
+"""``calib report``: a self-contained HTML page (``DIR/index.html`` + PNG figures) of a study.
+
+Sections: the filmed frame beside the best simulated frame (both with the fitted flank lines of
+the vision pipeline); targets against achieved values; optimisation history; parameter
+importance; the parameter combinations that meet the targets (scatter matrix, showing
+trade-offs); which extra measurement would pin down what the hopper cannot; trial counts and
+where the time went.  Every link and image is a relative file in ``DIR``.
+"""
+from __future__ import annotations
+
+import html
+import json
+import math
+import os
+import time
+
+import numpy as np
+
+from .errors import MeasurementError
+
+__all__ = ["add_report_arguments", "run_report", "write_report"]
+
+#: what extra laboratory measurement constrains a parameter the hopper leaves open
+EXTRA_MEASUREMENT = {
+    "kn_N_per_m": "a stiffness measurement: oedometer (confined compression) modulus or a wave-speed "
+                  "(bender element) test gives the contact stiffness the hopper hardly feels",
+    "ks_N_per_m": "the shear stiffness: a small-strain shear-modulus measurement (bender elements, resonant "
+                  "column) or the initial slope of a direct-shear curve",
+    "bond_tensile_N": "a tensile-strength test of the cemented soil (Brazilian disc or unconfined "
+                      "compression at low confinement) fixes the bond tensile strength",
+    "bond_shear_N": "a direct-shear (shear box) test at low normal stress: the cohesion intercept "
+                    "fixes the bond shear strength",
+    "friction": "a direct-shear or triaxial test at several normal stresses: the friction angle of the "
+                "failure envelope separates friction from cohesion",
+    "rolling_friction": "a rotating-drum (dynamic angle) or a tilting-plane test, which weigh rolling "
+                        "resistance differently from a static pile",
+}
+
+
+def add_report_arguments(p):
+    p.add_argument("--storage", metavar="URL", default=None, help="optuna RDB URL (default sqlite:///calibration.db)")
+    p.add_argument("--study", metavar="NAME", default=None, help="study (default: the only one)")
+    p.add_argument("--out", metavar="DIR", required=True, help="output folder (index.html + PNGs)")
+
+
+def run_report(a) -> int:
+    from .fit import _quiet_optuna
+    from .storage import load_existing, open_storage, resolve_url
+
+    _quiet_optuna()
+    url = resolve_url(a.storage)
+    from .storage import sqlite_path
+
+    p = sqlite_path(url)
+    if p is not None and not os.path.exists(p):
+        raise MeasurementError(f"storage file {p!r} does not exist")
+    storage = open_storage(url, heartbeat_s=60)
+    study = load_existing(storage, a.study)
+    path = write_report(study, url, a.out)
+    print(f"wrote {path}")
+    return 0
+
+
+# ----------------------------------------------------------------------------- figures
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, out, name):
+    fig.savefig(os.path.join(out, name), dpi=90, bbox_inches="tight")
+    _plt().close(fig)
+    return name
+
+
+def _audit_of_image(img, px_per_m=None):
+    from .measure import measure_image, render_audit
+
+    try:
+        r = measure_image(img, px_per_m=px_per_m)
+        return render_audit(r), r
+    except MeasurementError:
+        return img, None
+
+
+def _frames_figure(study, url, best, definition, out):
+    import cv2
+
+    from .storage import frames_dir
+
+    plt = _plt()
+    panels = []
+    video = (definition.get("targets") or {}).get("source", {}).get("video")
+    if video and os.path.exists(video):
+        try:
+            from .measure import measure_video, render_audit
+
+            r = measure_video(video)
+            panels.append(("filmed (video, last frame, fitted flanks)", render_audit(r)))
+        except MeasurementError as e:
+            panels.append((f"filmed: {e}", None))
+    else:
+        panels.append(("filmed: no video (targets given directly)" if not video else f"filmed: {video} not found", None))
+    sim_img = None
+    if best is not None and best.user_attrs.get("frame"):
+        f = os.path.join(frames_dir(url, study.study_name), best.user_attrs["frame"])
+        if os.path.exists(f):
+            sim_img = cv2.imread(f)
+    if sim_img is not None:
+        aud, _ = _audit_of_image(sim_img)
+        panels.append((f"best simulated (trial {best.number}, fitted flanks)", aud))
+    else:
+        panels.append(("best simulated frame: not available on this machine", None))
+    fig, axs = plt.subplots(1, 2, figsize=(12, 4.6))
+    for ax, (title, img) in zip(axs, panels):
+        ax.set_title(title, fontsize=10)
+        ax.axis("off")
+        if img is not None:
+            ax.imshow(img[:, :, ::-1])
+        else:
+            ax.text(0.5, 0.5, "no image", ha="center", va="center")
+    return _save(fig, out, "frames.png")
+
+
+def _history_figure(trials, targets, out):
+    plt = _plt()
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4))
+    n = [t.number for t in trials]
+    v = [t.value for t in trials]
+    feas = [bool(t.user_attrs.get("feasible")) for t in trials]
+    col = ["tab:green" if t.user_attrs.get("meets_targets") else ("tab:blue" if f else "tab:red")
+           for t, f in zip(trials, feas)]
+    a1.scatter(n, v, c=col, s=18)
+    best, run = [], math.inf
+    for t, f in zip(trials, feas):
+        if f and t.value is not None:
+            run = min(run, t.value)
+        best.append(run if math.isfinite(run) else np.nan)
+    a1.plot(n, best, "k-", lw=1, label="best feasible so far")
+    a1.set_yscale("symlog", linthresh=1.0)
+    a1.set_xlabel("trial")
+    a1.set_ylabel("objective ((angle - target)/tol)^2")
+    a1.legend(fontsize=8)
+    a1.set_title("optimisation history (green: meets targets, blue: feasible, red: flow constraint violated)", fontsize=9)
+    ang = [t.user_attrs.get("angle_deg") for t in trials]
+    geo = [t.user_attrs.get("geometric_deg") for t in trials]
+    a2.scatter(n, [np.nan if x is None else x for x in ang], c=col, s=18, label="vision angle (objective)")
+    a2.scatter(n, [np.nan if x is None else x for x in geo], marker="x", c="grey", s=14, label="geometric angle")
+    a2.axhspan(targets["repose_deg"] - targets["repose_tol_deg"], targets["repose_deg"] + targets["repose_tol_deg"],
+               color="tab:green", alpha=0.15, label="target +- tolerance")
+    a2.set_xlabel("trial")
+    a2.set_ylabel("repose angle (deg)")
+    a2.legend(fontsize=8)
+    return _save(fig, out, "history.png")
+
+
+def _importance(study, trials, space):
+    """optuna's fANOVA importance; Spearman |rho| of parameter vs objective as a fallback."""
+    try:
+        import optuna
+
+        if len(trials) >= 4:
+            imp = optuna.importance.get_param_importances(study)
+            if imp:
+                return dict(imp), "optuna fANOVA"
+    except Exception:
+        pass
+    from scipy.stats import spearmanr
+
+    out = {}
+    v = np.array([t.value for t in trials], float)
+    for p in space:
+        x = np.array([t.params.get(p["name"], np.nan) for t in trials], float)
+        ok = np.isfinite(x) & np.isfinite(v)
+        out[p["name"]] = float(abs(spearmanr(x[ok], v[ok])[0])) if ok.sum() > 3 else 0.0
+    return out, "|Spearman rho| with the objective"
+
+
+def _importance_figure(imp, how, out):
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6, 3))
+    names = list(imp)
+    ax.barh(names, [imp[k] if np.isfinite(imp[k]) else 0 for k in names], color="tab:blue")
+    ax.invert_yaxis()
+    ax.set_xlabel(f"importance ({how})")
+    return _save(fig, out, "importance.png")
+
+
+def _scatter_matrix(trials, acc, space, out):
+    plt = _plt()
+    names = [p["name"] for p in space]
+    logs = {p["name"]: p["log"] for p in space}
+    k = len(names)
+    fig, axs = plt.subplots(k, k, figsize=(2.1 * k, 2.1 * k), squeeze=False)
+    accn = {t.number for t in acc}
+    for i, yi in enumerate(names):
+        for j, xj in enumerate(names):
+            ax = axs[i][j]
+            if i == j:
+                vals = [t.params[xj] for t in acc if xj in t.params]
+                allv = [t.params[xj] for t in trials if xj in t.params]
+                bins = np.geomspace(min(allv), max(allv), 12) if logs[xj] and allv else 12
+                if allv:
+                    ax.hist(allv, bins=bins, color="lightgrey")
+                if vals:
+                    ax.hist(vals, bins=bins, color="tab:green")
+            else:
+                o = [t for t in trials if t.number not in accn and xj in t.params and yi in t.params]
+                ax.scatter([t.params[xj] for t in o], [t.params[yi] for t in o], s=6, c="lightgrey")
+                ax.scatter([t.params[xj] for t in acc], [t.params[yi] for t in acc], s=12, c="tab:green")
+                if logs[yi]:
+                    ax.set_yscale("log")
+            if logs[xj]:
+                ax.set_xscale("log")
+            ax.tick_params(labelsize=6)
+            if i == k - 1:
+                ax.set_xlabel(xj, fontsize=7)
+            if j == 0:
+                ax.set_ylabel(yi, fontsize=7)
+    fig.suptitle("parameter combinations that meet the targets (green) among all finished trials (grey)", fontsize=9)
+    return _save(fig, out, "acceptable.png")
+
+
+def _time_figure(trials, out):
+    plt = _plt()
+    keys = ["fill_s", "flow_run_s", "noflow_run_s", "render_vision_s"]
+    tot = {k: sum((t.user_attrs.get("times") or {}).get(k, 0.0) or 0.0 for t in trials) for k in keys}
+    wall = sum(t.user_attrs.get("wall_s") or 0.0 for t in trials)
+    tot["other_s"] = max(wall - sum(tot.values()), 0.0)
+    fig, ax = plt.subplots(figsize=(6, 2.6))
+    ax.barh(list(tot), list(tot.values()), color="tab:orange")
+    ax.invert_yaxis()
+    ax.set_xlabel("wall seconds, all finished trials")
+    return _save(fig, out, "time.png"), tot, wall
+
+
+# ----------------------------------------------------------------------------- page
+def _fmt(v, nd=4):
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return f"{v:.{nd}g}"
+    return html.escape(str(v))
+
+
+def write_report(study, url, out) -> str:
+    import optuna
+
+    from .fit import acceptable_trials, best_trial
+    from .space import Param
+
+    os.makedirs(out, exist_ok=True)
+    d = study.user_attrs["definition"]
+    targets, space = d["targets"], d["space"]
+    all_trials = study.get_trials(deepcopy=False)
+    trials = [t for t in all_trials if t.state == optuna.trial.TrialState.COMPLETE]
+    states = {}
+    for t in all_trials:
+        states[t.state.name.lower()] = states.get(t.state.name.lower(), 0) + 1
+    acc = acceptable_trials(study)
+    best = best_trial(study)
+    figs = {"frames": _frames_figure(study, url, best, d, out)}
+    if trials:
+        figs["history"] = _history_figure(trials, targets, out)
+        imp, how = _importance(study, trials, space)
+        figs["importance"] = _importance_figure(imp, how, out)
+        figs["acceptable"] = _scatter_matrix(trials, acc, space, out)
+        figs["time"], tsplit, wall = _time_figure(trials, out)
+    else:
+        imp, how, tsplit, wall = {}, "", {}, 0.0
+    params = [Param(**p) for p in space]
+    # identification: fraction of each range spanned by the acceptable set
+    ident = []
+    for p in params:
+        vals = [t.params[p.name] for t in acc if p.name in t.params]
+        span = abs(p.normalised(max(vals)) - p.normalised(min(vals))) if len(vals) > 1 else None
+        ident.append((p, vals, span))
+    loose = [p.name for p, v, s in ident if s is not None and s > 0.3] or \
+        ([p.name for p in params] if len(acc) <= 1 else [])
+    ba = best.user_attrs if best is not None else {}
+    rows = [("repose angle (deg)", f"{targets['repose_deg']:.2f} +- {targets['repose_tol_deg']:.2f}",
+             _fmt(ba.get("angle_deg")), _fmt(ba.get("angle_within"))),
+            ("geometric angle of the same pile (deg)", "(records only)", _fmt(ba.get("geometric_deg")), ""),
+            (f"flows at {targets['opening_m'] * 100:g} cm", "yes", _fmt(ba.get("flowed")),
+             _fmt(bool(ba.get("flowed")) if ba else None))]
+    if targets.get("no_flow_opening_m") is not None:
+        nf = ba.get("noflow_flowed")
+        rows.append((f"no flow at {targets['no_flow_opening_m'] * 100:g} cm", "no flow",
+                     "-" if nf is None else ("flowed" if nf else "no flow"), _fmt(None if nf is None else not nf)))
+    if targets.get("discharge_s") is not None:
+        rows.append(("discharge duration (s)", f"{targets['discharge_s']:.3f} +- {targets['discharge_tol_s']:.3f}",
+                     _fmt(ba.get("discharge_s")), _fmt(ba.get("discharge_within"))))
+    walls = [t.user_attrs.get("wall_s") or 0.0 for t in trials]
+    t_first = min((t.datetime_start for t in all_trials if t.datetime_start), default=None)
+    t_last = max((t.datetime_complete for t in all_trials if t.datetime_complete), default=None)
+    span_s = (t_last - t_first).total_seconds() if t_first and t_last else 0.0
+    per_hour = (len(trials) / span_s * 3600.0) if span_s > 0 else None
+    h = []
+    w = h.append
+    w("<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>")
+    w(f"<title>Calibration report: {html.escape(study.study_name)}</title>")
+    w("<style>body{font-family:sans-serif;max-width:1200px;margin:1em auto;padding:0 1em}"
+      "table{border-collapse:collapse}td,th{border:1px solid #bbb;padding:3px 8px;text-align:left}"
+      "img{max-width:100%}.warn{color:#a40}</style></head><body>")
+    w(f"<h1>Calibration report: {html.escape(study.study_name)}</h1>")
+    w(f"<p>Storage {html.escape(_redact(url))}; scale <b>{html.escape(d['sim']['scale'])}</b>; sampler "
+      f"{html.escape(d['sampler'])}; generated {time.strftime('%Y-%m-%d %H:%M:%S')}.</p>")
+    w("<nav><a href='#frames'>frames</a> | <a href='#targets'>targets</a> | <a href='#history'>history</a> | "
+      "<a href='#importance'>importance</a> | <a href='#acceptable'>acceptable set</a> | "
+      "<a href='#extra'>extra measurement</a> | <a href='#counts'>trials and time</a></nav>")
+    w("<h2 id='frames'>Filmed and best simulated pile</h2>")
+    w(f"<img src='{figs['frames']}' alt='filmed frame beside the best simulated frame'>")
+    w("<h2 id='targets'>Targets and achieved values (best trial)</h2><table>"
+      "<tr><th>quantity</th><th>target</th><th>achieved</th><th>within</th></tr>")
+    for r in rows:
+        w("<tr>" + "".join(f"<td>{c}</td>" for c in r) + "</tr>")
+    w("</table>")
+    if best is not None:
+        w("<p>Fitted values (best trial %d): %s</p>" % (best.number, ", ".join(
+            f"{html.escape(k)} = {v:.4g}" for k, v in best.params.items())))
+    if "history" in figs:
+        w(f"<h2 id='history'>Optimisation history</h2><img src='{figs['history']}' alt='optimisation history'>")
+        w(f"<h2 id='importance'>Parameter importance</h2><img src='{figs['importance']}' alt='parameter importance'>")
+        w("<h2 id='acceptable'>Parameter combinations that meet the targets</h2>")
+        w(f"<p>{len(acc)} of {len(trials)} finished trials meet every target within tolerance. "
+          + ("<b>The calibration is not unique</b>: the scatter matrix shows the trade-offs (e.g. friction "
+             "against bond strength) along which the hopper test cannot tell the combinations apart.</p>"
+             if len(acc) > 1 else "</p>"))
+        w(f"<img src='{figs['acceptable']}' alt='scatter matrix of acceptable parameter combinations'>")
+        w("<table><tr><th>parameter</th><th>search range</th><th>acceptable range</th><th>fraction of range</th></tr>")
+        for p, vals, span in ident:
+            w(f"<tr><td>{p.name}</td><td>{p.lo:.3g} - {p.hi:.3g}{' (log)' if p.log else ''}</td>"
+              f"<td>{(f'{min(vals):.3g} - {max(vals):.3g}') if vals else '-'}</td><td>{_fmt(span, 2)}</td></tr>")
+        w("</table>")
+    else:
+        w("<p class='warn'>No finished trial yet.</p>")
+    w("<h2 id='extra'>Which extra measurement would pin down what the hopper cannot</h2><ul>")
+    if loose:
+        for name in loose:
+            w(f"<li><b>{html.escape(name)}</b> (acceptable values span much of its range): "
+              f"{html.escape(EXTRA_MEASUREMENT.get(name, 'an independent test sensitive to it'))}</li>")
+    else:
+        w("<li>Every searched parameter is confined to a narrow part of its range by the hopper test.</li>")
+    w("</ul>")
+    w("<h2 id='counts'>Trial counts and times</h2><table>")
+    for k, v in sorted(states.items()):
+        w(f"<tr><td>{html.escape(k)}</td><td>{v}</td></tr>")
+    w(f"<tr><td>wall time per finished trial (mean / max, s)</td><td>{_fmt(float(np.mean(walls)) if walls else None)} / "
+      f"{_fmt(float(np.max(walls)) if walls else None)}</td></tr>")
+    w(f"<tr><td>study span (s) / finished trials per hour</td><td>{span_s:.0f} / {_fmt(per_hour, 3)}</td></tr>")
+    fails = [t for t in trials if t.user_attrs.get("failure")]
+    w(f"<tr><td>runs that failed or went unstable (scored, kept)</td><td>{len(fails)}</td></tr></table>")
+    for t in fails[:10]:
+        w(f"<p class='warn'>trial {t.number}: {html.escape(str(t.user_attrs.get('failure')))}</p>")
+    if "time" in figs:
+        w(f"<p>Where the time goes (sum over finished trials, {wall:.0f} s in all):</p><img src='{figs['time']}' alt='time split'>")
+    w("<h2>All finished trials</h2><p><a href='trials.json'>trials.json</a> holds every trial's parameters and records.</p>")
+    w("<script>window.addEventListener('load',function(){var im=document.images,ok=0,bad=0;"
+      "for(var i=0;i<im.length;i++){if(im[i].complete&&im[i].naturalWidth>0)ok++;else bad++;}"
+      "document.body.setAttribute('data-images-ok',ok);document.body.setAttribute('data-images-broken',bad);});</script>")
+    w("</body></html>")
+    with open(os.path.join(out, "trials.json"), "w") as fh:
+        json.dump([{"number": t.number, "state": t.state.name, "value": t.value, "params": t.params,
+                    "user_attrs": t.user_attrs} for t in all_trials], fh, indent=1, default=str)
+    path = os.path.join(out, "index.html")
+    with open(path, "w") as fh:
+        fh.write("\n".join(h))
+    return path
+
+
+def _redact(url):
+    from .storage import redact
+
+    return redact(url)

@@ -1,0 +1,89 @@
+"""Orifice discharge (Beverloo check): floor geometry, and a small test-scale discharge.
+
+The test scale uses a small container (a few hundred big particles, one thread); the full
+Beverloo study is ``studies/beverloo/run_study.py`` (on demand).
+"""
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from dem.orifice import floor_with_round_hole, floor_with_square_hole, run_orifice, settle_column
+
+
+def _area_tris(t):
+    return 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1).sum()
+
+
+def test_square_hole_floor_tiles_the_box():
+    half, a = 0.05, 0.01
+    polys = floor_with_square_hole(half, a)
+    area = 0.0
+    for p in polys:
+        x, y = p[:, 0], p[:, 1]
+        area += 0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+    assert area == pytest.approx((2 * half) ** 2 - (2 * a) ** 2, rel=1e-12)
+
+
+def test_round_hole_floor_tiles_the_box():
+    half, r, n = 0.05, 0.012, 64
+    tris = floor_with_round_hole(half, r, n)
+    polygon_area = 0.5 * n * r * r * math.sin(2 * math.pi / n)
+    assert _area_tris(tris) == pytest.approx((2 * half) ** 2 - polygon_area, rel=1e-12)
+    assert np.all(np.abs(tris[:, :, :2]) <= half + 1e-15)
+
+
+# test scale: r 4.5-5.5 mm in a 12 x 12 cm box, fill 8 and 11 cm (~ 1200-1600 particles), one
+# settled column shared by all runs (measured: D 4.5 cm 0.19 kg/s; D 6 cm 0.581 / 0.578 kg/s at
+# fill 8 / 11 cm)
+BOX = 0.06
+
+
+@pytest.fixture(scope="module")
+def column():
+    return settle_column(BOX, 0.11, 0.0045, 0.0055, threads=1)
+
+
+def _small(column, D, H, shape="square"):
+    return run_orifice(D, shape, H, box_half_m=BOX, threads=1, max_s=1.5, column=column)
+
+
+@pytest.fixture(scope="module")
+def small_runs(column):
+    return {(D, H): _small(column, D, H) for D, H in ((0.045, 0.08), (0.06, 0.08), (0.06, 0.11))}
+
+
+def test_rate_grows_with_orifice(small_runs):
+    a, b = small_runs[(0.045, 0.08)], small_runs[(0.06, 0.08)]
+    assert a["mass_flow_rate_kg_s"] > 0
+    assert b["mass_flow_rate_kg_s"] > 1.5 * a["mass_flow_rate_kg_s"]   # Beverloo: x ~2.1
+    for r in small_runs.values():
+        assert 300 < r["bulk_density_kg_m3"] < 700     # 1000 kg/m3 solid, packed ~0.5-0.65
+
+
+def test_rate_does_not_depend_on_fill_height(small_runs):
+    a, b = small_runs[(0.06, 0.08)], small_runs[(0.06, 0.11)]
+    ra, rb = a["mass_flow_rate_kg_s"], b["mass_flow_rate_kg_s"]
+    assert abs(ra - rb) / (0.5 * (ra + rb)) < 0.15
+    assert b["total_mass_kg"] > 1.2 * a["total_mass_kg"]
+
+
+def test_round_orifice_flows(column):
+    r = _small(column, 0.06, 0.08, "round")
+    assert r["flowed"] and r["mass_flow_rate_kg_s"] > 0
+
+
+@pytest.mark.parametrize("args,name", [(["--diameter", "-0.01"], "diameter"),
+                                       (["--diameter", "0.03", "--shape", "hex"], "shape"),
+                                       (["--diameter", "0.03", "--fill-height", "0.001"], "fill-height")])
+def test_cli_bad_input(tmp_path, args, name):
+    p = subprocess.run([sys.executable, "-m", "dem.cli", "orifice", *args, "--out", str(tmp_path)],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and name in lines[0]
+

@@ -29,7 +29,7 @@ import math
 from numba import njit
 
 from .materials import (COL_BOND_SHEAR, COL_BOND_TENSILE, COL_COHESION, COL_DAMP, COL_KN, COL_KS,
-                        COL_MODEL, COL_MU, COL_MU_ROLL, MODEL_LINEAR)
+                        COL_MODEL, COL_MU, COL_MU_ROLL, COL_TANGENTIAL_DAMP_RATIO, MODEL_LINEAR)
 
 BOND_NONE = 0
 BOND_INTACT = 1
@@ -90,15 +90,15 @@ def contact_force(law, delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, r_eff, m_eff, 
         ct = 0.0
         fn_el = kn * (delta - ref)
     else:
+        # sq = contact radius a = sqrt(R* delta); alpha sqrt(m* K) delta^(1/4) with
+        # K = 4/3 E* sqrt(R*) equals alpha sqrt(4/3 E* m*) sqrt(a); ct/cn = sqrt(kt / (2 E* a))
         dpos = delta if delta > 0.0 else 0.0
         sq = math.sqrt(r_eff * dpos)
         e_star = law[COL_KN]
-        stiff = 4.0 / 3.0 * e_star * math.sqrt(r_eff)
         fn_el = 4.0 / 3.0 * e_star * sq * dpos
-        cn = law[COL_DAMP] * math.sqrt(m_eff * stiff) * math.sqrt(math.sqrt(dpos))
+        cn = law[COL_DAMP] * math.sqrt(4.0 / 3.0 * e_star * m_eff * sq)
         kt = 8.0 * law[COL_KS] * sq
-        sn = 2.0 * e_star * sq
-        ct = cn * math.sqrt(kt / sn) if sn > 0.0 else 0.0
+        ct = cn * law[COL_TANGENTIAL_DAMP_RATIO]
     fn_d = -cn * vn
 
     sx, sy, sz = _project_history(hist, p, 0, nx, ny, nz)

@@ -27,73 +27,79 @@ STATUS_NONFINITE = 2
 
 
 @njit(cache=True, parallel=True)
-def pair_forces(pos, vel, omg, rad, mass, mat, pair_i, pair_j, hist, bond_state, bond_ref,
+def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_state, bond_ref,
                 table, dt, out, broken, active):
     """Forces of every listed pair into ``out``; ``broken[p]`` = 1 when a bond broke.
 
+    Pairs are visited per particle i (CSR ``pair_start``), so i's data is loaded once.
     ``active[p]`` = 1 when the pair interacts this step (its ``out`` row is valid); pairs that are
     apart skip all writes except the one that clears their history when they separate."""
-    npairs = pair_i.shape[0]
-    for p in prange(npairs):
-        i = pair_i[p]
-        j = pair_j[p]
-        dx = pos[i, 0] - pos[j, 0]
-        dy = pos[i, 1] - pos[j, 1]
-        dz = pos[i, 2] - pos[j, 2]
-        d2 = dx * dx + dy * dy + dz * dz
-        rsum = rad[i] + rad[j]
-        has_bonds = bond_state.shape[0] > 0
-        intact = has_bonds and bond_state[p] == 1
-        if has_bonds:
-            broken[p] = 0
-        if d2 >= rsum * rsum and not intact:
-            if active[p] != 0:
-                for k in range(6):
-                    hist[p, k] = 0.0
-                active[p] = 0
-            continue
-        active[p] = 1
-        d = math.sqrt(d2)
-        nx = dx / d
-        ny = dy / d
-        nz = dz / d
-        delta = rsum - d
-        li = rad[i] - 0.5 * delta
-        lj = rad[j] - 0.5 * delta
-        # omega x n for both particles; contact point is x_i - li n and x_j + lj n
-        cix = omg[i, 1] * nz - omg[i, 2] * ny
-        ciy = omg[i, 2] * nx - omg[i, 0] * nz
-        ciz = omg[i, 0] * ny - omg[i, 1] * nx
-        cjx = omg[j, 1] * nz - omg[j, 2] * ny
-        cjy = omg[j, 2] * nx - omg[j, 0] * nz
-        cjz = omg[j, 0] * ny - omg[j, 1] * nx
-        vx = vel[i, 0] - li * cix - vel[j, 0] - lj * cjx
-        vy = vel[i, 1] - li * ciy - vel[j, 1] - lj * cjy
-        vz = vel[i, 2] - li * ciz - vel[j, 2] - lj * cjz
-        wx = omg[i, 0] - omg[j, 0]
-        wy = omg[i, 1] - omg[j, 1]
-        wz = omg[i, 2] - omg[j, 2]
-        r_eff = rad[i] * rad[j] / rsum
-        m_eff = mass[i] * mass[j] / (mass[i] + mass[j])
-        fn, ftx, fty, ftz, mrx, mry, mrz, b = contact_force(
-            table[mat[i], mat[j]], delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, r_eff, m_eff, dt,
-            hist, p, bond_state, bond_ref)
-        if has_bonds:
-            broken[p] = b
-        out[p, 0] = fn * nx + ftx
-        out[p, 1] = fn * ny + fty
-        out[p, 2] = fn * nz + ftz
-        # torque on i from the tangential force at -li n: (-li n) x Ft
-        tix = -li * (ny * ftz - nz * fty)
-        tiy = -li * (nz * ftx - nx * ftz)
-        tiz = -li * (nx * fty - ny * ftx)
-        ratio = lj / li
-        out[p, 3] = tix + mrx
-        out[p, 4] = tiy + mry
-        out[p, 5] = tiz + mrz
-        out[p, 6] = ratio * tix - mrx
-        out[p, 7] = ratio * tiy - mry
-        out[p, 8] = ratio * tiz - mrz
+    n = pos.shape[0]
+    has_bonds = bond_state.shape[0] > 0
+    for i in prange(n):
+        xi = pos[i, 0]
+        yi = pos[i, 1]
+        zi = pos[i, 2]
+        ri = rad[i]
+        for p in range(pair_start[i], pair_start[i + 1]):
+            j = pair_j[p]
+            dx = xi - pos[j, 0]
+            dy = yi - pos[j, 1]
+            dz = zi - pos[j, 2]
+            d2 = dx * dx + dy * dy + dz * dz
+            rsum = ri + rad[j]
+            intact = has_bonds and bond_state[p] == 1
+            if has_bonds:
+                broken[p] = 0
+            if d2 >= rsum * rsum and not intact:
+                if active[p] != 0:
+                    for k in range(6):
+                        hist[p, k] = 0.0
+                    active[p] = 0
+                continue
+            active[p] = 1
+            d = math.sqrt(d2)
+            inv_d = 1.0 / d
+            nx = dx * inv_d
+            ny = dy * inv_d
+            nz = dz * inv_d
+            delta = rsum - d
+            li = ri - 0.5 * delta
+            lj = rad[j] - 0.5 * delta
+            # omega x n for both particles; contact point is x_i - li n and x_j + lj n
+            cix = omg[i, 1] * nz - omg[i, 2] * ny
+            ciy = omg[i, 2] * nx - omg[i, 0] * nz
+            ciz = omg[i, 0] * ny - omg[i, 1] * nx
+            cjx = omg[j, 1] * nz - omg[j, 2] * ny
+            cjy = omg[j, 2] * nx - omg[j, 0] * nz
+            cjz = omg[j, 0] * ny - omg[j, 1] * nx
+            vx = vel[i, 0] - li * cix - vel[j, 0] - lj * cjx
+            vy = vel[i, 1] - li * ciy - vel[j, 1] - lj * cjy
+            vz = vel[i, 2] - li * ciz - vel[j, 2] - lj * cjz
+            wx = omg[i, 0] - omg[j, 0]
+            wy = omg[i, 1] - omg[j, 1]
+            wz = omg[i, 2] - omg[j, 2]
+            r_eff = ri * rad[j] / rsum
+            m_eff = mass[i] * mass[j] / (mass[i] + mass[j])
+            fn, ftx, fty, ftz, mrx, mry, mrz, b = contact_force(
+                table[mat[i], mat[j]], delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, r_eff, m_eff,
+                dt, hist, p, bond_state, bond_ref)
+            if has_bonds:
+                broken[p] = b
+            out[p, 0] = fn * nx + ftx
+            out[p, 1] = fn * ny + fty
+            out[p, 2] = fn * nz + ftz
+            # torque on i from the tangential force at -li n: (-li n) x Ft
+            tix = -li * (ny * ftz - nz * fty)
+            tiy = -li * (nz * ftx - nx * ftz)
+            tiz = -li * (nx * fty - ny * ftx)
+            ratio = lj / li
+            out[p, 3] = tix + mrx
+            out[p, 4] = tiy + mry
+            out[p, 5] = tiz + mrz
+            out[p, 6] = ratio * tix - mrx
+            out[p, 7] = ratio * tiy - mry
+            out[p, 8] = ratio * tiz - mrz
 
 
 @njit(cache=True)
@@ -307,7 +313,7 @@ def prime_forces(state, pairs, cands, prims, tools, table, params, counters):
     ptypes, body, world, prim_mat, prim_owner, prim_group, prim_active = prims
     tool_R, tool_x, tool_v, tool_w, tool_disp, tool_last, tool_total = tools
     update_tool_primitives(ptypes, body, world, prim_owner, tool_R[0], tool_x[0])
-    pair_forces(pos, vel, omg, rad, mass, mat, pair_i, pair_j, hist, bond_state, bond_ref,
+    pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_state, bond_ref,
                 table, 0.0, pair_out, broken, active)
     gather_forces(pos, vel, omg, rad, mass, mat, force, torque, params[0:3], params[3],
                   pair_start, jstart, jlist, pair_out, active, cand_start, cand_prim, cand_hist,
@@ -345,8 +351,8 @@ def advance(nsteps, resume_after_rebuild, dt, state, pairs, cands, prims, tools,
             if tool_disp[s] > half_skin:
                 return s, STATUS_REBUILD, -1
         update_tool_primitives(ptypes, body, world, prim_owner, tool_R[s], tool_x[s])
-        pair_forces(pos, vel, omg, rad, mass, mat, pair_i, pair_j, hist, bond_state, bond_ref,
-                    table, dt, pair_out, broken, active)
+        pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_state,
+                    bond_ref, table, dt, pair_out, broken, active)
         gather_forces(pos, vel, omg, rad, mass, mat, force, torque, gravity, local_damping,
                       pair_start, jstart, jlist, pair_out, active, cand_start, cand_prim, cand_hist,
                       cand_out, ptypes, world, prim_mat, prim_owner, prim_group, prim_active,

@@ -42,7 +42,8 @@ COL_COHESION = 6    # J/m3
 COL_BOND_TENSILE = 7  # N
 COL_BOND_SHEAR = 8    # N
 COL_DEFINED = 9     # 1 if a law was given
-N_COLS = 10
+COL_TANGENTIAL_DAMP_RATIO = 10  # hertz: ct / cn = sqrt(8 G* / (2 E*))
+N_COLS = 11
 
 
 @dataclass(frozen=True)
@@ -124,6 +125,7 @@ def law_row(law: ContactLaw, a: Material, b: Material) -> np.ndarray:
         row[COL_MODEL] = MODEL_HERTZ
         row[COL_KN], row[COL_KS] = effective_moduli(a, b)
         row[COL_DAMP] = hertz_damping_alpha(round(float(law.restitution), 12))
+        row[COL_TANGENTIAL_DAMP_RATIO] = math.sqrt(4.0 * row[COL_KS] / row[COL_KN])
     row[COL_MU] = law.friction
     row[COL_MU_ROLL] = law.rolling_friction
     row[COL_COHESION] = law.cohesion_energy_density

@@ -137,7 +137,7 @@ def transpose_pairs(n, pair_j):
     for i in range(n):
         counts[i + 1] += counts[i]
     fill = counts[:-1].copy()
-    jlist = np.empty(pair_j.shape[0], dtype=np.int64)
+    jlist = np.empty(pair_j.shape[0], dtype=np.int32)
     for p in range(pair_j.shape[0]):
         j = pair_j[p]
         jlist[fill[j]] = p

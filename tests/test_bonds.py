@@ -118,9 +118,12 @@ def test_install_bonds_gap_tolerance():
                       velocities=[[0, 0, u], [0, 0, -u], [0, 0, u], [0, 0, -u]])
     assert sim.install_bonds(gap_tolerance=g) == 1
     assert sim.bonds_intact == 1
-    sim.run(steps=200)
-    # the bonded pair is held by its (unbroken) bond; the other flies apart freely
-    assert sim.vel[_by_id(sim, 0), 2] < u * (1.0 - 1e-3)
-    assert sim.force[_by_id(sim, 0), 2] < 0.0
+    pulls = []
+    sim.run(steps=200, callback=lambda s: pulls.append(s.force[_by_id(s, 0), 2]) and False)
+    # the bonded pair is held by its (unbroken) bond (it pulls particle 0 back at some point:
+    # the pair oscillates about its bonded separation); the other flies apart freely
+    assert sim.bonds_intact == 1
+    assert min(pulls) < 0.0
+    assert abs(sim.pos[_by_id(sim, 0), 2] - sim.pos[_by_id(sim, 1), 2]) < 2 * R + 2 * g
     assert sim.vel[_by_id(sim, 2), 2] == pytest.approx(u, rel=1e-12)
     assert np.allclose(sim.force[[_by_id(sim, 2), _by_id(sim, 3)]], 0.0)

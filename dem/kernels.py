@@ -59,10 +59,9 @@ def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_st
                 continue
             active[p] = 1
             d = math.sqrt(d2)
-            inv_d = 1.0 / d
-            nx = dx * inv_d
-            ny = dy * inv_d
-            nz = dz * inv_d
+            nx = dx / d
+            ny = dy / d
+            nz = dz / d
             delta = rsum - d
             li = ri - 0.5 * delta
             lj = rad[j] - 0.5 * delta

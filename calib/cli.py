@@ -117,6 +117,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    # FFmpeg's own log lines ("moov atom not found") would break the one-line error contract
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
     a = build_parser().parse_args(argv)
     _, _, run = SUBCOMMANDS[a.command]
     import cv2

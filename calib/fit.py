@@ -49,11 +49,13 @@ def add_fit_arguments(p):
     p.add_argument("--study", metavar="NAME", default=None, help="study name (default: derived from the targets)")
     p.add_argument("--scale", choices=["paper", "quick"], default="paper")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--repeats", type=int, default=2, help="seeds for promising trials (default 2)")
+    p.add_argument("--repeats", type=int, default=3, help="seeds (fills) averaged for promising trials (default 3)")
     p.add_argument("--sampler", choices=["tpe", "cmaes", "random"], default="tpe")
     p.add_argument("--param", action="append", default=[], metavar="NAME=LO:HI[:log]",
                    help="override a range, or NAME=fixed to keep the card value; repeatable")
     p.add_argument("--rolling", action="store_true", help="also search the rolling resistance")
+    p.add_argument("--enqueue", action="append", default=[], metavar="CARD",
+                   help="try this card's contact values first (e.g. a previous calibration); repeatable")
 
 
 def _common(p):
@@ -211,7 +213,7 @@ def run_fit(a) -> int:
     from .simulate import SimConfig, camera_for
     from .space import build_space
     from .storage import create_or_load, frames_dir, open_storage, redact, resolve_url
-    from .targets import build_targets, file_sha256
+    from .targets import build_targets
 
     if a.trials is not None and a.trials < 1:
         raise MeasurementError("--trials must be >= 1")
@@ -235,7 +237,12 @@ def run_fit(a) -> int:
     _log(a.quiet, f"targets: {targets.describe()}")
     _log(a.quiet, f"card in: {card_path or 'seed card (dem/cards/seed_table1.json)'}; scale {a.scale}; "
          f"storage {redact(url)}; study {name} ({'new' if created else 'resumed'})")
+    for path in a.enqueue:
+        c = _load_card(path).data["contact"]
+        vals = {p.name: float(min(max(c[p.name], p.lo), p.hi)) for p in space}
+        study.enqueue_trial(vals, skip_if_exists=True)
     budget = a.trials or DEFAULT_TRIALS
+    study.set_user_attr("budget", budget)        # what `calib worker` aims at
     timeout = a.timeout if a.timeout is not None else DEFAULT_TIMEOUT[a.scale]
     fdir = frames_dir(url, name)
     objective = make_objective(card_in, space, targets, cfg, fdir, fold_constraints=(a.sampler == "cmaes"))
@@ -281,7 +288,7 @@ def run_worker(a) -> int:
     space = space_from_dict(d["space"])
     cfg = SimConfig.from_dict(d["sim"])
     card_in = card_from_dict(d["card_in"])
-    budget = a.trials or d.get("budget") or DEFAULT_TRIALS
+    budget = a.trials or study0.user_attrs.get("budget") or DEFAULT_TRIALS
     timeout = a.timeout if a.timeout is not None else DEFAULT_TIMEOUT.get(cfg.scale, 3300.0)
     _log(a.quiet, f"worker pid {os.getpid()} joined study {study.study_name} on {redact(url)}")
     objective = make_objective(card_in, space, targets, cfg, frames_dir(url, study.study_name),

@@ -216,7 +216,18 @@ def _scatter_matrix(trials, acc, space, out):
                     ax.set_yscale("log")
             if logs[xj]:
                 ax.set_xscale("log")
-            ax.tick_params(labelsize=6)
+            ax.tick_params(labelsize=5)
+            from matplotlib.ticker import MaxNLocator, NullFormatter
+            if logs[xj]:
+                ax.xaxis.set_minor_formatter(NullFormatter())
+            else:
+                ax.xaxis.set_major_locator(MaxNLocator(3))
+            if i != j and logs[yi]:
+                ax.yaxis.set_minor_formatter(NullFormatter())
+            if i != k - 1:
+                ax.set_xticklabels([])
+            if j != 0 and i != j:
+                ax.set_yticklabels([])
             if i == k - 1:
                 ax.set_xlabel(xj, fontsize=7)
             if j == 0:

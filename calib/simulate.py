@@ -36,7 +36,7 @@ __all__ = ["SimConfig", "simulate", "camera_for", "sim_discharge_duration"]
 class SimConfig:
     """What every trial of a study shares (JSON-able through :meth:`to_dict`)."""
 
-    def __init__(self, scale="paper", seed=0, repeats=2, repeat_within=3.0, camera=None,
+    def __init__(self, scale="paper", seed=0, repeats=3, repeat_within=3.0, camera=None,
                  max_s=6.0, noflow_check_s=0.4):
         self.scale, self.seed, self.repeats = scale, int(seed), int(repeats)
         self.repeat_within = float(repeat_within)
@@ -82,18 +82,20 @@ def _camera(d):
     return Camera(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items()})
 
 
-def sim_discharge_duration(ts, total_kg: float) -> float | None:
-    """Discharge duration (s) of a trial from its time series: from the first record with mass
-    out of the hopper to the record where 99 % of the final outflow has left."""
-    if ts is None or len(ts) < 3:
+def sim_discharge_duration(ts, total_kg: float, simulated_s: float, stop_reason: str,
+                           rest_window_s: float = 0.1) -> float | None:
+    """Discharge duration (s) of a trial, defined as the video's (first change to last change
+    of the picture): from the first record with mass out of the hopper to the moment everything
+    came to rest (the rest stop fires ``rest_window_s`` after the last change)."""
+    if ts is None or len(ts) < 3 or stop_reason != "rest":
         return None
     out = total_kg - ts["in_hopper_mass_kg"].to_numpy()
     t = ts["t_s"].to_numpy()
     if out[-1] <= 0:
         return None
-    i0 = int(np.argmax(out > 0.002 * total_kg))
-    i1 = int(np.argmax(out >= 0.99 * out[-1]))
-    return float(t[i1] - t[i0]) if i1 > i0 else None
+    t0 = float(t[int(np.argmax(out > 0.002 * total_kg))])
+    end = simulated_s - rest_window_s
+    return end - t0 if end > t0 else None
 
 
 def _vision(img, px_per_m):
@@ -134,7 +136,8 @@ def _one_seed(card, targets, cfg: SimConfig, seed: int, frame_path: str | None, 
            "simulated_s": float(d["simulated_s"]), "particles": int(d["particles"]),
            "lost_particles": int(d["lost_particles"]), "bonds_installed": int(d["bonds_installed"]),
            "bonds_broken": int(d["bonds_broken"]), "cache_hit": bool(d["cache_hit"]),
-           "discharge_s": sim_discharge_duration(r.timeseries, d["total_mass_kg"]) if d["flowed"] else None}
+           "discharge_s": sim_discharge_duration(r.timeseries, d["total_mass_kg"], d["simulated_s"],
+                                                  d["stop_reason"], d["thresholds"]["rest_window_s"]) if d["flowed"] else None}
     t1 = time.perf_counter()
     cam = _camera(cfg.camera)
     img = render_simulation(sim, cam, floor_z=0.0)

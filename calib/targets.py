@@ -111,7 +111,8 @@ class TargetSet:
         return s
 
 
-_TARGET_RE = re.compile(r"^\s*([a-z_]+)\s*=\s*([-+0-9.eE]+)\s*(?:(?:\+-|\+/-|±)\s*([0-9.eE+-]+))?\s*$")
+_NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+_TARGET_RE = re.compile(r"^\s*([a-z_]+)\s*=\s*(" + _NUM + r"|[^+]+?)\s*(?:(?:\+-|\+/-|±)\s*(\S+))?\s*$")
 
 
 def parse_target(text: str) -> dict:
@@ -122,11 +123,11 @@ def parse_target(text: str) -> dict:
     name, val, tol = m.group(1), m.group(2), m.group(3)
     if name not in _KNOWN:
         raise TargetError(f"unknown target {name!r}; known: {', '.join(sorted(_KNOWN))}")
+    if tol is not None and _KNOWN[name] is None:
+        raise TargetError(f"target {name} takes no tolerance")
     try:
         out = {name: float(val)}
         if tol is not None:
-            if _KNOWN[name] is None:
-                raise TargetError(f"target {name} takes no tolerance")
             out[_KNOWN[name]] = float(tol)
     except ValueError:
         raise TargetError(f"bad number in --target {text!r}") from None

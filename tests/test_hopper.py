@@ -129,7 +129,8 @@ def _cli(args, env_cache):
 
 def test_cli_result_json(tmp_path, cache):
     out = tmp_path / "h"
-    p = _cli(["hopper", "--scale", "quick", "--opening", "0.05", "--threads", "1", "--out", str(out)],
+    p = _cli(["hopper", "--scale", "quick", "--opening", "0.05", "--threads", "1", "--video",
+              "--out", str(out)],
              os.path.dirname(cache))  # REGOLITH_CACHE/hopper = the module's cache: a cache hit
     assert p.returncode == 0, p.stderr
     d = json.loads((out / "result.json").read_text())
@@ -145,6 +146,11 @@ def test_cli_result_json(tmp_path, cache):
     assert {"t_s", "discharged_mass_kg", "in_hopper_mass_kg", "kinetic_J", "bonds_intact"} <= set(ts)
     npz = np.load(out / "final.npz")
     assert npz["pos_m"].shape[1] == 3
+    # --video: side-view film + sidecar (frame times) + last frame
+    side = json.loads((out / "hopper.mp4.json").read_text())
+    assert (out / "hopper.mp4").stat().st_size > 1000
+    assert side["n_frames"] >= int(d["simulated_s"] * 30) - 1
+    assert (out / "final_side.png").exists()
 
 
 @pytest.mark.parametrize("args,name", [(["--opening", "-1"], "opening"),

@@ -1,0 +1,34 @@
+"""Shared helpers of the calibration tests (not a test module)."""
+import os
+import subprocess
+import sys
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+VIDEO = os.path.join(REPO, "videos", "hopper.mp4")
+
+
+def calib(args, cwd, env_extra=None, timeout=600, analytic=False):
+    env = dict(os.environ)
+    env["PYTHONPATH"] = REPO + os.pathsep + env.get("PYTHONPATH", "")
+    if analytic:
+        env["CALIB_SIMULATOR"] = "analytic"
+    env.update(env_extra or {})
+    return subprocess.run([sys.executable, "-m", "calib.cli", *args], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def popen(args, cwd, env_extra=None, analytic=True):
+    env = dict(os.environ)
+    env["PYTHONPATH"] = REPO + os.pathsep + env.get("PYTHONPATH", "")
+    if analytic:
+        env["CALIB_SIMULATOR"] = "analytic"
+    env.update(env_extra or {})
+    return subprocess.Popen([sys.executable, "-m", "calib.cli", *args], cwd=cwd, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def one_line_error(r):
+    err = r.stderr.strip().splitlines()
+    assert r.returncode != 0, r.stdout + r.stderr
+    assert len(err) == 1, r.stderr
+    return err[0]

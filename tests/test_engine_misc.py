@@ -1,0 +1,147 @@
+"""Size distributions, initial-overlap refusal, histories across rebuilds, tool torque, STL walls."""
+import math
+
+import numpy as np
+import pytest
+
+from dem import ContactLaw, Material, PrescribedMotion, Simulation, geometry, psd
+from dem.stl import write_stl
+
+
+# ---------------------------------------------------------------- size distributions
+def test_uniform_radius_is_seeded_and_in_range():
+    d = psd.UniformRadius(0.001, 0.0025)
+    a = d.sample(20000, np.random.default_rng(5))
+    b = d.sample(20000, np.random.default_rng(5))
+    assert np.array_equal(a, b)
+    assert a.min() >= 0.001 and a.max() <= 0.0025
+    assert a.mean() == pytest.approx(0.00175, rel=0.01)
+
+
+def test_lognormal_median_and_truncation():
+    d = psd.LogNormalRadius(0.002, 0.3, 0.001, 0.004)
+    r = d.sample(40000, np.random.default_rng(1))
+    assert r.min() >= 0.001 and r.max() <= 0.004
+    assert np.median(r) == pytest.approx(0.002, rel=0.02)
+
+
+def test_tabulated_mass_fraction_reproduces_the_sieve_curve():
+    radii = (0.0005, 0.001, 0.002, 0.004)
+    cum = (0.0, 0.2, 0.5, 1.0)
+    r = psd.TabulatedMassFraction(radii, cum).sample(200000, np.random.default_rng(2))
+    mass = r**3
+    for k in range(1, 4):
+        passing = mass[r <= radii[k]].sum() / mass.sum()
+        assert passing == pytest.approx(cum[k], abs=0.01)
+
+
+@pytest.mark.parametrize("args", [(-1e-3, 1e-3), (2e-3, 1e-3), (float("nan"), 1e-3)])
+def test_bad_uniform_radius(args):
+    with pytest.raises(ValueError, match="r_m"):
+        psd.UniformRadius(*args)
+
+
+def test_bad_table():
+    with pytest.raises(ValueError, match="cumulative_mass_fraction"):
+        psd.TabulatedMassFraction((0.001, 0.002), (0.0, 0.7))
+
+
+# ---------------------------------------------------------------- initial overlaps
+def _sim(**kw):
+    sim = Simulation((-0.1, -0.1, -0.1), (0.1, 0.1, 0.1), threads=1, **kw)
+    m = sim.add_material(Material("p", density=1000.0))
+    w = sim.add_material(Material("w", rigid=True))
+    law = ContactLaw("linear", kn=1e4, ks=1e4, restitution=0.5, friction=0.5)
+    sim.set_contact(m, m, law)
+    sim.set_contact(m, w, law)
+    return sim, m, w
+
+
+def test_initial_overlap_beyond_tolerance_is_refused():
+    sim, m, _ = _sim()
+    with pytest.raises(ValueError, match=r"initial overlap .* allowed range \[0, 0.05\]"):
+        sim.add_particles([[0, 0, 0], [0.0018, 0, 0]], [0.001, 0.001], m)  # 20 % overlap
+    sim2, m2, _ = _sim()
+    sim2.add_particles([[0, 0, 0], [0.00199, 0, 0]], [0.001, 0.001], m2)  # 1 % is accepted
+
+
+# ---------------------------------------------------------------- histories across rebuilds
+def _incline_with_rebuilds(theta_deg, mu, skin):
+    """A sphere on an incline; a far-away tool sweeping fast forces neighbour rebuilds."""
+    sim, m, w = _sim(skin=skin, gravity=(0.0, 0.0, -9.81), record_every=50)
+    th = math.radians(theta_deg)
+    n = np.array([math.sin(th), 0.0, math.cos(th)])
+    # rolling resistance mu_r = mu holds the sphere against rolling too (needs mu_r > tan theta)
+    sim.set_contact(m, w, ContactLaw("linear", kn=1e4, ks=1e4, restitution=0.3, friction=mu,
+                                     rolling_friction=mu))
+    sim.walls.add(geometry.PLANE, geometry.plane_row((0, 0, 0), n), w)
+    r = 0.002
+    mass = 1000 * 4 / 3 * math.pi * r**3
+    overlap = mass * 9.81 * math.cos(th) / 1e4
+    sim.add_particles([n * (r - overlap)], [r], m)
+    sweep = sim.add_tool("sweeper", PrescribedMotion([0.0, 1.0], [[-0.08, 0.08, 0.08], [0.08, 0.08, 0.08]]))
+    sim.add_tool_primitive(sweep, geometry.BOX, geometry.box_row((0, 0, 0), (0.002, 0.002, 0.002)), w)
+    return sim
+
+
+def test_wall_spring_history_survives_rebuilds():
+    # tan 20 deg = 0.36 < mu = mu_r = 0.5: the sphere must stick (apart from the elastic
+    # deflection of the tangential and rolling springs); losing either history at a rebuild
+    # would let it creep down each time
+    sim = _incline_with_rebuilds(20.0, 0.5, skin=1e-4)
+    x0 = sim.pos[0].copy()
+    sim.run(duration=0.3)
+    assert sim.rebuilds > 50
+    slide = np.linalg.norm(sim.pos[0] - x0)
+    mass = sim.mass[0]
+    elastic = mass * 9.81 * math.sin(math.radians(20.0)) / 1e4 * 3.5  # spring + rolling mode
+    assert slide < 2 * elastic, (slide, elastic)
+    # control: beyond the friction angle it slides away
+    slip = _incline_with_rebuilds(35.0, 0.5, skin=1e-4)
+    slip.run(duration=0.1)
+    assert np.linalg.norm(slip.pos[0] - x0) > 100 * elastic
+
+
+def test_bonds_survive_rebuilds():
+    sim, m, w = _sim(skin=1e-4, gravity=(0.0, 0.0, 0.0))
+    sim.set_contact(m, m, ContactLaw("linear", kn=1e4, ks=1e4, restitution=0.5, friction=0.5,
+                                     bond_tensile_N=1.0, bond_shear_N=1.0))
+    sim.add_particles([[0, 0, 0.001], [0, 0, -0.001]], [0.001, 0.001], m)
+    sweep = sim.add_tool("sweeper", PrescribedMotion([0.0, 1.0], [[-0.08, 0.08, 0.08], [0.08, 0.08, 0.08]]))
+    sim.add_tool_primitive(sweep, geometry.BOX, geometry.box_row((0, 0, 0), (0.002, 0.002, 0.002)), w)
+    assert sim.install_bonds(0.0) == 1
+    sim.run(duration=0.05)
+    assert sim.rebuilds > 20
+    assert sim.bonds_intact == 1 and sim.bonds_broken == 0
+
+
+# ---------------------------------------------------------------- tool loads
+def test_tool_force_and_torque_of_a_resting_sphere():
+    """A sphere resting on a still box tool at lever d: F_tool = -m g z, torque = d x F."""
+    sim, m, w = _sim(gravity=(0.0, 0.0, -9.81), record_every=200)
+    plate = sim.add_tool("plate", PrescribedMotion([0.0], [[0.0, 0.0, 0.0]]))
+    sim.add_tool_primitive(plate, geometry.BOX, geometry.box_row((0, 0, -0.005), (0.03, 0.03, 0.005)), w)
+    r, d = 0.002, 0.015
+    sim.add_particles([[d, 0.0, r - 1e-6]], [r], m)
+    sim.run(duration=0.4)
+    row = sim.timeseries().iloc[-1]
+    weight = sim.mass[0] * 9.81
+    assert row["plate_Fz_mean_N"] == pytest.approx(-weight, rel=1e-3)
+    assert row["plate_Ty_mean_Nm"] == pytest.approx(d * weight, rel=1e-3)  # (d,0,0) x (0,0,-W)
+    assert abs(row["plate_Fx_mean_N"]) < 1e-6 * weight
+
+
+# ---------------------------------------------------------------- STL walls
+def test_sphere_rests_on_an_stl_box(tmp_path):
+    lo, hi = np.array([-0.02, -0.02, -0.01]), np.array([0.02, 0.02, 0.0])
+    c = [[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]]
+    top = [[*c[0], 0.0], [*c[1], 0.0], [*c[2], 0.0], [*c[3], 0.0]]
+    tris = np.array([[top[0], top[1], top[2]], [top[0], top[2], top[3]]])
+    path = tmp_path / "top.stl"
+    write_stl(str(path), tris)
+    sim, m, w = _sim(gravity=(0.0, 0.0, -9.81))
+    sim.walls.add_stl(str(path), w)
+    r = 0.002
+    sim.add_particles([[0.0, 0.0, r]], [r], m)  # on the diagonal shared by the two triangles
+    sim.run(duration=0.4)
+    assert r - sim.pos[0, 2] == pytest.approx(sim.mass[0] * 9.81 / 1e4, rel=1e-3)

@@ -11,7 +11,7 @@ Fill (cached): particles are placed on a jittered cubic lattice (spacing 2.1 r_m
 hopper and in a vertical square extension above its top (4 vertical polygons), and settled under
 gravity with the outlet closed, with a canonical fill law that does not depend on the card's
 contact values (linear kn = ks = 1e4 N/m, friction 0.5, wall friction 0.3, restitution 0.3, local
-damping 0.3 while filling, no bonds, time step 0.8 x the stability limit), until the kinetic
+damping 0.3 while filling, no bonds, time step = the stability limit), until the kinetic
 energy drops below ``1e-4 M g d_mean`` (or ``fill_max_s``). Particles whose centre lies above the top rim are then
 dropped, the extension is removed, the kept particles are re-created at rest in a fresh
 simulation and settled for ``resettle_s`` with the outlet closed. That state is saved as a
@@ -69,7 +69,7 @@ QUICK_RADIUS_FACTOR = 2.0   #: quick scale: radii x this factor
 SCALES = ("paper", "quick")
 FILL_LAW = dict(kn=1e4, ks=1e4, restitution=0.3, friction=0.5)
 FILL_WALL_FRICTION = 0.3
-FILL_VERSION = 3            #: bump when the fill procedure changes (invalidates the cache)
+FILL_VERSION = 4            #: bump when the fill procedure changes (invalidates the cache)
 
 
 # ----------------------------------------------------------------------------- geometry
@@ -271,7 +271,7 @@ def _new_sim(card, geom, floor_half, extension, seed, threads, dt=None, local_da
 
 def fill_hopper(card, opening_m=0.032, scale="paper", seed=0, threads=None, progress=False,
                 extension_m=None, fill_max_s=1.5, resettle_s=0.1, floor_half=0.15,
-                fill_dt_fraction=0.8) -> tuple[Simulation, dict]:
+                fill_dt_fraction=1.0) -> tuple[Simulation, dict]:
     """Fill and settle the hopper (outlet closed). Returns (sim, info)."""
     geom = HopperGeometry(check_opening(opening_m))
     f = _scale_factor(scale)

@@ -72,6 +72,7 @@ def test_rate_does_not_depend_on_fill_height(small_runs):
     assert b["total_mass_kg"] > 1.2 * a["total_mass_kg"]
 
 
+@pytest.mark.slow  # ~10 s more; the round floor mesh is checked geometrically above
 def test_round_orifice_flows(column):
     r = _small(column, 0.06, 0.08, "round")
     assert r["flowed"] and r["mass_flow_rate_kg_s"] > 0

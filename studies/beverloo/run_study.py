@@ -5,9 +5,9 @@
 Writes, next to this file: results.csv (one row per run), fit.json (Beverloo fits), beverloo.png.
 Set-up (see dem/orifice.py for the method): spheres r 4.5-5.5 mm (d_mean ~1 cm), 1000 kg/m3,
 linear kn = ks = 1e4 N/m, restitution 0.3, friction 0.5 (wall 0.3), no bonds, no cohesion, no
-rolling resistance; square box 18 x 18 cm; one settled column (0.15 m) reused by every run;
-square orifices of side D = 4.0 ... 7.0 cm at fill height 0.12 m, and fill heights 0.09 / 0.12 /
-0.15 m at D = 5.5 cm.
+rolling resistance; square box 14 x 14 cm; one settled column (0.11 m) reused by every run;
+square orifices of side D = 4.0 ... 6.0 cm at fill height 0.09 m, and fill heights 0.07 / 0.09 /
+0.11 m at D = 5.0 cm.
 """
 from __future__ import annotations
 
@@ -29,12 +29,12 @@ sys.path.insert(0, os.path.abspath(os.path.join(HERE, "..", "..")))
 from dem.io import write_csv, write_text  # noqa: E402
 from dem.orifice import run_orifice, settle_column  # noqa: E402
 
-BOX = 0.09
+BOX = 0.07
 R_MIN, R_MAX = 0.0045, 0.0055
-DIAMETERS = [0.040, 0.0475, 0.055, 0.0625, 0.070]
-H_SWEEP = 0.12
-H_CHECK = [0.09, 0.15]
-D_CHECK = 0.055
+DIAMETERS = [0.040, 0.045, 0.050, 0.055, 0.060]
+H_SWEEP = 0.09
+H_CHECK = [0.07, 0.11]
+D_CHECK = 0.050
 G = 9.81
 
 
@@ -134,13 +134,13 @@ def plot(rows, hrows, params, path):
 
 def main(argv=None):
     ap = argparse.ArgumentParser()
-    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", default=HERE)
     a = ap.parse_args(argv)
     t0 = time.perf_counter()
     col_file = os.path.join(a.out, "column.npz")
     tc = time.perf_counter()
-    pos, rad = settle_column(BOX, max(H_CHECK + [H_SWEEP]), R_MIN, R_MAX, threads=a.workers)
+    pos, rad = settle_column(BOX, max(H_CHECK + [H_SWEEP]), R_MIN, R_MAX, threads=1)
     np.savez(col_file, pos=pos, rad=rad)
     column_wall = time.perf_counter() - tc
     print(f"column: {pos.shape[0]} particles, {column_wall:.0f} s", flush=True)

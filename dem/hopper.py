@@ -298,9 +298,7 @@ def fill_hopper(card, opening_m=0.032, scale="paper", seed=0, threads=None, prog
     _fill_laws(sim, ids, card)
     walls = add_hopper_walls(sim, geom, ids["wall"], 0.5 * r_max, extension_m)
     sim.add_particles(sites, radii, ids[pc.name])
-    sim._dt_request = None
-    sim.prepare()
-    sim._dt_request = fill_dt_fraction * sim.dt_limit
+    sim.set_time_step(fraction=fill_dt_fraction)
     sim.prepare()
     mg_d = float(sim.mass.sum()) * 9.81 * 2.0 * float(np.mean(sim.rad))
 
@@ -319,8 +317,7 @@ def fill_hopper(card, opening_m=0.032, scale="paper", seed=0, threads=None, prog
     _fill_laws(sim2, ids2, card)
     walls = add_hopper_walls(sim2, geom, ids2["wall"], 0.5 * r_max)
     sim2.add_particles(pos, rad, ids2[pc.name], check_overlap=False)
-    sim2.prepare()
-    sim2._dt_request = fill_dt_fraction * sim2.dt_limit
+    sim2.set_time_step(fraction=fill_dt_fraction)
     sim2.prepare()
     sim2.run(duration=resettle_s)
     info = {"fill_simulated_s": fill_s + resettle_s, "fill_wall_s": time.perf_counter() - t0,
@@ -429,18 +426,17 @@ def run_hopper_trial(card=None, opening_m: float = 0.032, scale: str = "paper", 
     geom = HopperGeometry(opening_m)
     _apply_card_laws(sim, card)
     sim.local_damping = float(local_damping)
-    sim._dt_request = None
+    if dt is not None:
+        sim.set_time_step(dt=float(dt))
+    elif dt_fraction is not None:
+        sim.set_time_step(fraction=float(dt_fraction))
+    else:
+        sim.set_time_step()
     sim.prepare()
     limit = sim.dt_limit
-    if dt is not None:
-        sim._dt_request = float(dt)
-    elif dt_fraction is not None:
-        sim._dt_request = float(dt_fraction) * limit
-    sim.prepare()
     sim.record_every = max(1, int(round(record_every_s / sim.dt)))
     # trial clock starts at 0
-    sim.time, sim.step, sim.records = 0.0, 0, []
-    sim.removed, sim.removed_mass, sim.bonds_broken, sim.bonds_lost_by_separation = 0, 0.0, 0, 0
+    sim.reset_clock()
     bonds = sim.install_bonds(card.bond_gap_tolerance) if (
         card.data["contact"]["bond_tensile_N"] > 0 or card.data["contact"]["bond_shear_N"] > 0) else 0
     sim.set_walls_active(info["plate"], False)

@@ -128,8 +128,7 @@ def settle_column(box_half_m: float, height_m: float, r_min_m: float, r_max_m: f
         off = 0.0 if n[2] else box_half_m
         sim.walls.add(geo.PLANE, geo.plane_row(-off * np.array(n, float), n), w)
     sim.add_particles(sites, radii, g)
-    sim.prepare()
-    sim._dt_request = dt_fraction * sim.dt_limit
+    sim.set_time_step(fraction=dt_fraction)
     sim.prepare()
     mgd = float(sim.mass.sum()) * 9.81 * 2 * float(sim.rad.mean())
     sim.run(duration=1.2, progress=progress,
@@ -180,8 +179,7 @@ def run_orifice(diameter_m: float, shape: str = "square", fill_height_m: float |
         raise ValueError("fill-height too small: fewer than 10 particles")
     sim, g, plate = _build(box_half_m, D, shape, r_max_m, H + 0.02, seed, threads, law, wall_law, density)
     sim.add_particles(pos, rad, g, check_overlap=False)
-    sim.prepare()
-    sim._dt_request = dt_fraction * sim.dt_limit
+    sim.set_time_step(fraction=dt_fraction)
     sim.prepare()
     sim.run(duration=0.05)
     fill_wall = time.perf_counter() - t0
@@ -196,8 +194,7 @@ def run_orifice(diameter_m: float, shape: str = "square", fill_height_m: float |
         rho_b = bulk_density(total, box_half_m, level)
     # discharge
     sim.local_damping = 0.0
-    sim.time, sim.step, sim.records = 0.0, 0, []
-    sim.removed, sim.removed_mass = 0, 0.0
+    sim.reset_clock()
     sim.record_every = max(1, int(round(0.005 / sim.dt)))
     sim.set_walls_active(plate, False)
     rows = []

@@ -222,6 +222,31 @@ class Simulation:
             raise ValueError("no contact law defined for the particle materials")
         return limit
 
+    def set_time_step(self, dt: float | None = None, fraction: float | None = None) -> None:
+        """Ask for a time step: ``dt`` in s, or ``fraction`` of the stability limit, or neither
+        (the default, 0.5 x the limit). Checked against the limit when the run (re)starts."""
+        if dt is not None and fraction is not None:
+            raise ValueError("give dt (s) or fraction (of the stability limit), not both")
+        if fraction is not None:
+            fraction = require_positive("fraction", fraction)
+            if fraction > 1.0:
+                raise ValueError(f"fraction must be in (0, 1] of the stability limit, got {fraction}")
+            self._dt_request = fraction * self.stable_time_step()
+        else:
+            self._dt_request = None if dt is None else require_positive("dt", dt, "s")
+        self._ready = False
+
+    def reset_clock(self) -> None:
+        """Start a new trial from the current state: time, step, records and the removal and
+        bond-breakage counters go back to zero (particles, histories and bonds are kept)."""
+        self.time = 0.0
+        self.step = 0
+        self.records = []
+        self.removed = 0
+        self.removed_mass = 0.0
+        self.bonds_broken = 0
+        self.bonds_lost_by_separation = 0
+
     @property
     def table(self) -> np.ndarray:
         return pair_table(self.materials, self.laws)

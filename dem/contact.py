@@ -58,10 +58,13 @@ def _project_history(hist, p, o, nx, ny, nz):
     return sx, sy, sz
 
 
-@njit(cache=True)
-def contact_force(law, delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, r_eff, m_eff, dt,
+@njit(cache=True, inline="always")
+def contact_force(table, mi, mj, delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, r_eff, m_eff, dt,
                   hist, p, bond_state, bond_ref):
     """Return (fn, ftx, fty, ftz, mrx, mry, mrz, broke) for contact ``p`` (see module docstring).
+
+    The law is row ``table[mi, mj]`` of the pair table (read in place: no array view is made in
+    the inner loop).
 
     ``hist[p, 0:3]`` is the tangential spring displacement (m), ``hist[p, 3:6]`` the rolling
     moment (N m). ``bond_state``/``bond_ref`` may be empty arrays for contacts without bonds.
@@ -82,11 +85,11 @@ def contact_force(law, delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, r_eff, m_eff, 
     vty = vy - vn * ny
     vtz = vz - vn * nz
 
-    linear = law[COL_MODEL] == MODEL_LINEAR
+    linear = table[mi, mj, COL_MODEL] == MODEL_LINEAR
     if linear:
-        kn = law[COL_KN]
-        kt = law[COL_KS]
-        cn = 2.0 * law[COL_DAMP] * math.sqrt(m_eff * kn)
+        kn = table[mi, mj, COL_KN]
+        kt = table[mi, mj, COL_KS]
+        cn = 2.0 * table[mi, mj, COL_DAMP] * math.sqrt(m_eff * kn)
         ct = 0.0
         fn_el = kn * (delta - ref)
     else:
@@ -94,11 +97,11 @@ def contact_force(law, delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, r_eff, m_eff, 
         # K = 4/3 E* sqrt(R*) equals alpha sqrt(4/3 E* m*) sqrt(a); ct/cn = sqrt(kt / (2 E* a))
         dpos = delta if delta > 0.0 else 0.0
         sq = math.sqrt(r_eff * dpos)
-        e_star = law[COL_KN]
+        e_star = table[mi, mj, COL_KN]
         fn_el = 4.0 / 3.0 * e_star * sq * dpos
-        cn = law[COL_DAMP] * math.sqrt(4.0 / 3.0 * e_star * m_eff * sq)
-        kt = 8.0 * law[COL_KS] * sq
-        ct = cn * law[COL_TANGENTIAL_DAMP_RATIO]
+        cn = table[mi, mj, COL_DAMP] * math.sqrt(4.0 / 3.0 * e_star * m_eff * sq)
+        kt = 8.0 * table[mi, mj, COL_KS] * sq
+        ct = cn * table[mi, mj, COL_TANGENTIAL_DAMP_RATIO]
     fn_d = -cn * vn
 
     sx, sy, sz = _project_history(hist, p, 0, nx, ny, nz)
@@ -112,7 +115,7 @@ def contact_force(law, delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, r_eff, m_eff, 
     broke = 0
     if bonded:
         fs = kt * math.sqrt(sx * sx + sy * sy + sz * sz)
-        if -fn_el > law[COL_BOND_TENSILE] or fs > law[COL_BOND_SHEAR]:
+        if -fn_el > table[mi, mj, COL_BOND_TENSILE] or fs > table[mi, mj, COL_BOND_SHEAR]:
             bonded = False
             broke = 1
             bond_state[p] = BOND_BROKEN
@@ -124,7 +127,7 @@ def contact_force(law, delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, r_eff, m_eff, 
 
     fn = fn_el + fn_d
     if not bonded:
-        cap = law[COL_MU] * (fn if fn > 0.0 else 0.0)
+        cap = table[mi, mj, COL_MU] * (fn if fn > 0.0 else 0.0)
         ft2 = ftx * ftx + fty * fty + ftz * ftz
         if ft2 > cap * cap:
             s2 = sx * sx + sy * sy + sz * sz
@@ -145,14 +148,14 @@ def contact_force(law, delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, r_eff, m_eff, 
     hist[p, 1] = sy
     hist[p, 2] = sz
 
-    coh = law[COL_COHESION]
+    coh = table[mi, mj, COL_COHESION]
     if coh > 0.0 and delta > 0.0:
         fn -= coh * math.pi * r_eff * delta
 
     mrx = 0.0
     mry = 0.0
     mrz = 0.0
-    mu_r = law[COL_MU_ROLL]
+    mu_r = table[mi, mj, COL_MU_ROLL]
     if mu_r > 0.0:
         mrx, mry, mrz = _project_history(hist, p, 3, nx, ny, nz)
         wn = wx * nx + wy * ny + wz * nz

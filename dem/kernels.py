@@ -81,7 +81,7 @@ def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_st
             r_eff = ri * rad[j] / rsum
             m_eff = mass[i] * mass[j] / (mass[i] + mass[j])
             fn, ftx, fty, ftz, mrx, mry, mrz, b = contact_force(
-                table[mat[i], mat[j]], delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, r_eff, m_eff,
+                table, mat[i], mat[j], delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, r_eff, m_eff,
                 dt, hist, p, bond_state, bond_ref)
             if has_bonds:
                 broken[p] = b
@@ -214,7 +214,7 @@ def gather_forces(pos, vel, omg, rad, mass, mat, force, torque, gravity, local_d
             vy = vel[i, 1] - li * ciy - wvy
             vz = vel[i, 2] - li * ciz - wvz
             fn, ftx, fty, ftz, mrx, mry, mrz, _b = contact_force(
-                table[mat[i], prim_mat[k]], delta, nx, ny, nz, vx, vy, vz,
+                table, mat[i], prim_mat[k], delta, nx, ny, nz, vx, vy, vz,
                 omg[i, 0] - wwx, omg[i, 1] - wwy, omg[i, 2] - wwz, rad[i], mass[i], dt,
                 cand_hist, c, empty_b, empty_r)
             cfx = fn * nx + ftx

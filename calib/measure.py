@@ -23,11 +23,11 @@ import dataclasses
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
+from dem.io import atomic_open
 
 from .errors import FlowNotStoppedError, InputError, MeasurementError, NoFlowError
 from .flanks import PileGeometry, fit_flanks
@@ -87,19 +87,9 @@ def _check_finite(obj, key="result"):
 
 
 def atomic_write_bytes(path: str, data: bytes) -> None:
-    d = os.path.dirname(os.path.abspath(path))
-    os.makedirs(d, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=d, prefix=".tmp_", suffix=os.path.splitext(path)[1])
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        um = os.umask(0)
-        os.umask(um)
-        os.chmod(tmp, 0o666 & ~um)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+    """Write ``data`` to ``path`` atomically (temporary file beside it, then rename)."""
+    with atomic_open(path, "wb") as fh:
+        fh.write(data)
 
 
 def _geometry(gray, background, floor, polarity=None, lo=0.2, hi=0.7):

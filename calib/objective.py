@@ -33,8 +33,10 @@ def score(rec: dict, targets) -> dict:
     """Objective, constraints and verdicts from a simulation record (mutates and returns rec)."""
     cons = []
     flow_c = (FLOW_FRACTION - rec["discharged_fraction"]) if rec.get("discharged_fraction") is not None else 1.0
-    if rec.get("flowed") and flow_c > 0:
-        flow_c = 0.0
+    if rec.get("flowed"):
+        flow_c = min(flow_c, 0.0)
+    else:  # the majority of seeds did not flow: infeasible, whatever the mean fraction says
+        flow_c = max(flow_c, 1e-3)
     cons.append(float(flow_c))
     if targets.no_flow_opening_m is not None:
         if "noflow_flowed" not in rec:       # not run: the flow trial already failed

@@ -15,7 +15,7 @@ import time
 import numba
 import numpy as np
 
-from . import geometry as geo
+from .bin_fill import add_bin_walls
 from .materials import ContactLaw, Material
 from .packing import lattice_positions
 from .simulation import Simulation
@@ -34,14 +34,7 @@ def build_bed(n: int, seed: int = 1, threads: int | None = None, skin: float | N
     law = ContactLaw("hertz", restitution=0.3, friction=0.5, rolling_friction=0.1)
     sim.set_contact(grain, grain, law)
     sim.set_contact(grain, wall, law)
-    sim.walls.add(geo.PLANE, geo.plane_row((0, 0, 0), (0, 0, 1)), wall)
-    for axis in (0, 1):
-        for sign in (-1.0, 1.0):
-            normal = np.zeros(3)
-            normal[axis] = -sign
-            point = np.zeros(3)
-            point[axis] = sign * BOX_HALF
-            sim.walls.add(geo.PLANE, geo.plane_row(point, normal), wall)
+    add_bin_walls(sim, 2.0 * BOX_HALF, 2.0 * BOX_HALF, wall)  # floor + four side planes
     x = lattice_positions(n, (-BOX_HALF, -BOX_HALF, 0.0), (BOX_HALF, BOX_HALF, BOX_HEIGHT),
                           RADIUS, sim.rng, gap=0.02, bottom_first=False)
     sim.add_particles(x, np.full(n, RADIUS), grain)

@@ -288,7 +288,7 @@ def run_fill(out: str, card: Card | None = None, scale: str = "quick", seed: int
     n_before = sim.n_particles
     removed_escaped = int(sim.removed)
     if above.size:
-        sim._delete_particles(above)
+        sim.remove_particles(above)
     names = [c.name for c in card.classes]
     mat_to_class = {ids[nm]: i for i, nm in enumerate(names)}
     class_index = np.array([mat_to_class[int(m)] for m in sim.mat], dtype=np.int64)

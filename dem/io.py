@@ -99,6 +99,7 @@ def save_checkpoint(path: str, sim) -> None:
 
 def load_checkpoint(path: str):
     """Load a checkpoint written by :func:`save_checkpoint` and return the Simulation."""
+    from .kernels import PAIR_OUT_COLS
     from .simulation import Simulation
     if not os.path.exists(path):
         raise ValueError(f"checkpoint file {path!r} does not exist")
@@ -112,7 +113,7 @@ def load_checkpoint(path: str):
     sim = Simulation.__new__(Simulation)
     sim.__dict__.update(blob["state"])
     if hasattr(sim, "pair_i"):
-        sim.pair_out = np.zeros((sim.pair_i.size, 9))
+        sim.pair_out = np.zeros((sim.pair_i.size, PAIR_OUT_COLS))
         sim.pair_active = np.ones(sim.pair_i.size, dtype=np.int8)  # first step recomputes all
         sim.cand_out = np.zeros((sim.cand_p.size, 6))
         sim.disp2 = np.zeros(sim.n_particles)

@@ -1,9 +1,11 @@
 """The compiled time-step loop: pair forces, per-particle gather with walls, velocity Verlet.
 
-Determinism: every pair writes its own slot of ``pair_out``; each particle then sums its pairs
-in a fixed order (pairs where it is i, then pairs where it is j, by pair index) and its wall
-contacts in candidate order. No floating-point sum depends on how the threads split the work,
-so results are bitwise identical for any thread count.
+Determinism: the pair kernel visits the half list per particle i and sums i's own side of its
+pairs (plus gravity) straight into ``force[i]``/``torque[i]``; it writes the reaction on j into
+the pair's own slot of ``pair_out``. The gather then adds, per particle, the reactions of the
+pairs where it is j (by pair index) and its wall contacts (candidate order). No floating-point
+sum depends on how the threads split the work, so results are bitwise identical for any thread
+count.
 
 Integration (velocity Verlet, as LIGGGHTS ``nve/sphere``): half kick v += F dt/(2m), drift
 x += v dt, forces at the new positions from the half-step velocities, half kick.
@@ -22,14 +24,16 @@ STATUS_DONE = 0
 STATUS_REBUILD = 1
 STATUS_NONFINITE = 2
 
-#: pair_out columns: force on i (0:3), torque on i (3:6), torque on j (6:9)
+#: pair_out columns: force on i (0:3; j receives minus this), torque on j (3:6)
+PAIR_OUT_COLS = 6
 #: cand_out columns: force on the wall (0:3), torque on the wall's tool about its reference (3:6)
 
 
 @njit(cache=True, parallel=True)
 def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_state, bond_ref,
-                table, dt, out, broken, active):
-    """Forces of every listed pair into ``out``; ``broken[p]`` = 1 when a bond broke.
+                table, dt, out, broken, active, gravity, force, torque):
+    """Gravity plus i's side of every listed pair into ``force[i]``/``torque[i]``; the reaction
+    data for j into ``out[p]``; ``broken[p]`` = 1 when a bond broke.
 
     Pairs are visited per particle i (CSR ``pair_start``), so i's data is loaded once.
     ``active[p]`` = 1 when the pair interacts this step (its ``out`` row is valid); pairs that are
@@ -41,6 +45,12 @@ def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_st
         yi = pos[i, 1]
         zi = pos[i, 2]
         ri = rad[i]
+        fx = mass[i] * gravity[0]
+        fy = mass[i] * gravity[1]
+        fz = mass[i] * gravity[2]
+        tx = 0.0
+        ty = 0.0
+        tz = 0.0
         for p in range(pair_start[i], pair_start[i + 1]):
             j = pair_j[p]
             dx = xi - pos[j, 0]
@@ -85,20 +95,32 @@ def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_st
                 dt, hist, p, bond_state, bond_ref)
             if has_bonds:
                 broken[p] = b
-            out[p, 0] = fn * nx + ftx
-            out[p, 1] = fn * ny + fty
-            out[p, 2] = fn * nz + ftz
-            # torque on i from the tangential force at -li n: (-li n) x Ft
+            cfx = fn * nx + ftx
+            cfy = fn * ny + fty
+            cfz = fn * nz + ftz
+            # torque on i from the tangential force at -li n: (-li n) x Ft; j's lever is lj
             tix = -li * (ny * ftz - nz * fty)
             tiy = -li * (nz * ftx - nx * ftz)
             tiz = -li * (nx * fty - ny * ftx)
             ratio = lj / li
-            out[p, 3] = tix + mrx
-            out[p, 4] = tiy + mry
-            out[p, 5] = tiz + mrz
-            out[p, 6] = ratio * tix - mrx
-            out[p, 7] = ratio * tiy - mry
-            out[p, 8] = ratio * tiz - mrz
+            fx += cfx
+            fy += cfy
+            fz += cfz
+            tx += tix + mrx
+            ty += tiy + mry
+            tz += tiz + mrz
+            out[p, 0] = cfx
+            out[p, 1] = cfy
+            out[p, 2] = cfz
+            out[p, 3] = ratio * tix - mrx
+            out[p, 4] = ratio * tiy - mry
+            out[p, 5] = ratio * tiz - mrz
+        force[i, 0] = fx
+        force[i, 1] = fy
+        force[i, 2] = fz
+        torque[i, 0] = tx
+        torque[i, 1] = ty
+        torque[i, 2] = tz
 
 
 @njit(cache=True)
@@ -126,32 +148,24 @@ def _mesh_duplicate(i, c, cand_start, cand_prim, ptypes, world, prim_group, prim
 
 
 @njit(cache=True, parallel=True)
-def gather_forces(pos, vel, omg, rad, mass, mat, force, torque, gravity, local_damping,
-                  pair_start, jstart, jlist, pair_out, pair_active,
-                  cand_start, cand_prim, cand_hist, cand_out, ptypes, world, prim_mat,
+def gather_forces(pos, vel, omg, rad, mass, mat, force, torque, local_damping, jstart, jlist,
+                  pair_out, pair_active, cand_start, cand_prim, cand_hist, cand_out, ptypes, world, prim_mat,
                   prim_owner, prim_group, prim_active, tool_x, tool_v, tool_w, table, dt,
                   inv_mass, inv_inertia):
-    """Total force and torque on every particle (gravity, pairs, walls, optional local
-    damping), followed by the closing half kick v += F dt / (2 m) (none when dt = 0)."""
+    """Total force and torque on every particle: ``force``/``torque`` hold gravity and i's side
+    of its pairs (from :func:`pair_forces`); add the pair reactions where the particle is j, the
+    walls and optional local damping, then the closing half kick v += F dt / (2 m) (none when
+    dt = 0)."""
     n = pos.shape[0]
     empty_b = np.zeros(0, dtype=np.int8)
     empty_r = np.zeros(0)
     for i in prange(n):
-        fx = mass[i] * gravity[0]
-        fy = mass[i] * gravity[1]
-        fz = mass[i] * gravity[2]
-        tx = 0.0
-        ty = 0.0
-        tz = 0.0
-        for p in range(pair_start[i], pair_start[i + 1]):
-            if pair_active[p] == 0:
-                continue
-            fx += pair_out[p, 0]
-            fy += pair_out[p, 1]
-            fz += pair_out[p, 2]
-            tx += pair_out[p, 3]
-            ty += pair_out[p, 4]
-            tz += pair_out[p, 5]
+        fx = force[i, 0]
+        fy = force[i, 1]
+        fz = force[i, 2]
+        tx = torque[i, 0]
+        ty = torque[i, 1]
+        tz = torque[i, 2]
         for q in range(jstart[i], jstart[i + 1]):
             p = jlist[q]
             if pair_active[p] == 0:
@@ -159,9 +173,9 @@ def gather_forces(pos, vel, omg, rad, mass, mat, force, torque, gravity, local_d
             fx -= pair_out[p, 0]
             fy -= pair_out[p, 1]
             fz -= pair_out[p, 2]
-            tx += pair_out[p, 6]
-            ty += pair_out[p, 7]
-            tz += pair_out[p, 8]
+            tx += pair_out[p, 3]
+            ty += pair_out[p, 4]
+            tz += pair_out[p, 5]
         for c in range(cand_start[i], cand_start[i + 1]):
             k = cand_prim[c]
             for a in range(6):
@@ -313,10 +327,9 @@ def prime_forces(state, pairs, cands, prims, tools, table, params, counters):
     tool_R, tool_x, tool_v, tool_w, tool_disp, tool_last, tool_total = tools
     update_tool_primitives(ptypes, body, world, prim_owner, tool_R[0], tool_x[0])
     pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_state, bond_ref,
-                table, 0.0, pair_out, broken, active)
-    gather_forces(pos, vel, omg, rad, mass, mat, force, torque, params[0:3], params[3],
-                  pair_start, jstart, jlist, pair_out, active, cand_start, cand_prim, cand_hist,
-                  cand_out, ptypes, world, prim_mat, prim_owner, prim_group, prim_active,
+                table, 0.0, pair_out, broken, active, params[0:3], force, torque)
+    gather_forces(pos, vel, omg, rad, mass, mat, force, torque, params[3], jstart, jlist, pair_out,
+                  active, cand_start, cand_prim, cand_hist, cand_out, ptypes, world, prim_mat, prim_owner, prim_group, prim_active,
                   tool_x[0], tool_v[0], tool_w[0], table, 0.0, inv_mass, inv_inertia)
     for p in range(broken.shape[0]):
         counters[0] += broken[p]
@@ -351,10 +364,9 @@ def advance(nsteps, resume_after_rebuild, dt, state, pairs, cands, prims, tools,
                 return s, STATUS_REBUILD, -1
         update_tool_primitives(ptypes, body, world, prim_owner, tool_R[s], tool_x[s])
         pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_state,
-                    bond_ref, table, dt, pair_out, broken, active)
-        gather_forces(pos, vel, omg, rad, mass, mat, force, torque, gravity, local_damping,
-                      pair_start, jstart, jlist, pair_out, active, cand_start, cand_prim, cand_hist,
-                      cand_out, ptypes, world, prim_mat, prim_owner, prim_group, prim_active,
+                    bond_ref, table, dt, pair_out, broken, active, gravity, force, torque)
+        gather_forces(pos, vel, omg, rad, mass, mat, force, torque, local_damping, jstart, jlist,
+                      pair_out, active, cand_start, cand_prim, cand_hist, cand_out, ptypes, world, prim_mat, prim_owner, prim_group, prim_active,
                       tool_x[s], tool_v[s], tool_w[s], table, dt, inv_mass, inv_inertia)
         for p in range(broken.shape[0]):
             counters[0] += broken[p]

@@ -3,8 +3,9 @@
 The domain box [lo, hi] is cut into cubic cells at least as wide as the largest pair cutoff
 (2 r_max + skin). Particles are binned with a counting sort (stable, so the order is deterministic)
 and that order is also used to sort particles spatially. The half list holds each pair once with
-i < j, ordered by i then j, so pair keys ``i * n + j`` come out sorted; histories are carried from
-the old list to the new one by matching keys (:func:`match_sorted_keys`).
+i < j, ordered by i then j (CSR by i, partners sorted); histories and bonds are carried from
+the old list to the new one by looking each old pair up in its new row
+(:func:`carry_pair_state`).
 """
 from __future__ import annotations
 
@@ -145,13 +146,66 @@ def transpose_pairs(n, pair_j):
     return counts, jlist
 
 
-def match_sorted_keys(old_keys: np.ndarray, new_keys: np.ndarray):
-    """For each new key, the index of the equal old key or -1. ``new_keys`` need not be sorted."""
-    if old_keys.size == 0 or new_keys.size == 0:
-        return np.full(new_keys.shape, -1, dtype=np.int64)
-    order = np.argsort(old_keys, kind="stable")
-    sorted_old = old_keys[order]
-    pos = np.searchsorted(sorted_old, new_keys)
-    pos_clipped = np.minimum(pos, sorted_old.size - 1)
-    hit = sorted_old[pos_clipped] == new_keys
-    return np.where(hit, order[pos_clipped], -1)
+@njit(cache=True)
+def _find_in_row(start, cols, row, col):
+    """Index of ``col`` in the sorted CSR row ``row`` or -1 (binary search)."""
+    a = start[row]
+    b = start[row + 1]
+    while a < b:
+        m = (a + b) >> 1
+        c = cols[m]
+        if c < col:
+            a = m + 1
+        elif c > col:
+            b = m
+        else:
+            return m
+    return -1
+
+
+@njit(cache=True, parallel=True)
+def carry_pair_state(old_to_new, old_i, old_j, old_hist, old_state, old_ref, start, pair_j,
+                     hist, state, ref):
+    """Copy each old pair's history (and bond) into its slot in the new half list.
+
+    ``old_to_new`` maps old particle indices to new ones (-1: removed). A pair whose particles
+    now come in the opposite order has its history vectors negated (they are stored as seen from
+    i). New pairs keep the zeros they were allocated with. Every old pair owns at most one new
+    slot, so the parallel writes never collide. Returns, per old pair, 1 when it carried an
+    intact bond (``old_state == 1``) that found no slot (the pair left the list), else 0."""
+    has_bonds = old_state.shape[0] > 0
+    lost = np.zeros(old_i.shape[0], dtype=np.int8)
+    for p in prange(old_i.shape[0]):
+        a = old_to_new[old_i[p]]
+        b = old_to_new[old_j[p]]
+        q = -1
+        sign = 1.0
+        if a >= 0 and b >= 0:
+            if a > b:
+                a, b = b, a
+                sign = -1.0
+            q = _find_in_row(start, pair_j, a, b)
+        if q < 0:
+            if has_bonds and old_state[p] == 1:
+                lost[p] = 1
+            continue
+        for k in range(6):
+            hist[q, k] = sign * old_hist[p, k]
+        if has_bonds:
+            state[q] = old_state[p]
+            ref[q] = old_ref[p]
+    return lost
+
+
+@njit(cache=True, parallel=True)
+def carry_wall_state(old_to_new, old_p, old_k, old_hist, cand_start, cand_k, hist):
+    """Copy each old (particle, primitive) candidate's history into its new slot (new candidates
+    are sorted by particle, then primitive; ``cand_start`` is their CSR by particle)."""
+    for c in prange(old_p.shape[0]):
+        a = old_to_new[old_p[c]]
+        if a < 0:
+            continue
+        q = _find_in_row(cand_start, cand_k, a, old_k[c])
+        if q >= 0:
+            for k in range(6):
+                hist[q, k] = old_hist[c, k]

@@ -26,11 +26,12 @@ import pandas as pd
 from . import geometry as geo
 from .contact import BOND_BROKEN, BOND_INTACT
 from .errors import SimulationError, require_finite_array, require_nonnegative, require_positive
-from .kernels import STATUS_NONFINITE, STATUS_REBUILD, advance, prime_forces
+from .kernels import PAIR_OUT_COLS, STATUS_NONFINITE, STATUS_REBUILD, advance, prime_forces
 from .kinematics import PrescribedMotion
 from .materials import (COL_DEFINED, COL_KN, COL_KS, COL_MODEL, MODEL_LINEAR, ContactLaw, Material,
                         pair_table, rayleigh_time)
-from .neighbors import CellGrid, bin_particles, half_pair_list, match_sorted_keys, transpose_pairs
+from .neighbors import (CellGrid, bin_particles, carry_pair_state, carry_wall_state, half_pair_list,
+                        transpose_pairs)
 from .walls import PrimitiveTable, wall_candidates
 
 #: default fraction of the stability limit used when no time step is given
@@ -309,94 +310,88 @@ class Simulation:
         self.has_bonds = False
 
     # ------------------------------------------------------------------ rebuild
-    def _remove_escaped(self) -> None:
+    def remove_particles(self, indices) -> None:
+        """Delete the given particles now (counted in ``removed`` / ``removed_mass``)."""
+        idx = np.unique(np.asarray(indices, dtype=np.int64))
+        if idx.size == 0:
+            return
+        if idx[0] < 0 or idx[-1] >= self.n_particles:
+            raise ValueError(f"indices must be in [0, {self.n_particles - 1}]")
+        doomed = np.zeros(self.n_particles, dtype=bool)
+        doomed[idx] = True
+        if not self._ready:
+            self.removed += int(idx.size)
+            self.removed_mass += float(self.mass[doomed].sum())
+            self._permute_particles(np.flatnonzero(~doomed))
+            return
+        self._rebuild(doomed)
+        self._forces_valid = False
+
+    def _kept_particles(self, doomed=None):
+        """Indices of the particles still inside the domain and not ``doomed`` (None when all
+        are kept); the others are counted as removed. A non-finite position stops the run."""
         bad = ~np.all(np.isfinite(self.pos), axis=1)
         if np.any(bad):
             i = int(np.flatnonzero(bad)[0])
             raise SimulationError(self._nonfinite_message(i))
         out = np.any(self.pos < self.domain_lo, axis=1) | np.any(self.pos > self.domain_hi, axis=1)
-        if np.any(out):
-            self._delete_particles(np.flatnonzero(out))
+        if doomed is not None:
+            out |= doomed
+        if not np.any(out):
+            return None
+        self.removed += int(out.sum())
+        self.removed_mass += float(self.mass[out].sum())
+        return np.flatnonzero(~out)
 
-    def _delete_particles(self, idx: np.ndarray) -> None:
-        keep = np.ones(self.n_particles, dtype=bool)
-        keep[idx] = False
-        self.removed += int(idx.size)
-        self.removed_mass += float(self.mass[idx].sum())
-        self._permute(np.flatnonzero(keep))
-
-    def _permute(self, new_to_old: np.ndarray) -> None:
-        """Reorder/drop particles (new index -> old index). Pair and wall-candidate arrays are
-        remapped in place (dead entries dropped, pairs swapped to keep i < j with their history
-        vectors negated), so they stay consistent with the particle arrays."""
-        old_to_new = np.full(self.n_particles, -1, dtype=np.int64)
-        old_to_new[new_to_old] = np.arange(new_to_old.size)
+    def _permute_particles(self, new_to_old: np.ndarray) -> None:
+        """Reorder/drop the per-particle arrays (new index -> old index)."""
         for name in ("pos", "vel", "omg", "force", "torque", "rad", "mass", "mat", "ids"):
             setattr(self, name, getattr(self, name)[new_to_old])
         self.inv_mass = 1.0 / self.mass
         self.inv_inertia = 1.0 / (0.4 * self.mass * self.rad**2)
-        a = old_to_new[self.pair_i]
-        b = old_to_new[self.pair_j]
-        alive = (a >= 0) & (b >= 0)
-        if self.has_bonds:
-            self.bonds_lost_by_separation += int(np.sum((self.bond_state == BOND_INTACT) & ~alive))
-            self.bond_state = self.bond_state[alive]
-            self.bond_ref = self.bond_ref[alive]
-        a, b, hist = a[alive], b[alive], self.pair_hist[alive]
-        swap = a > b
-        self.pair_i = np.where(swap, b, a).astype(np.int32)
-        self.pair_j = np.where(swap, a, b).astype(np.int32)
-        self.pair_hist = np.where(swap[:, None], -hist, hist)
-        cp = old_to_new[self.cand_p]
-        keep = cp >= 0
-        self.cand_p, self.cand_k, self.cand_hist = cp[keep], self.cand_k[keep], self.cand_hist[keep]
 
-    def _rebuild(self) -> None:
-        """Remove escaped particles, sort spatially, rebuild pair and wall lists with histories.
+    def _rebuild(self, doomed=None) -> None:
+        """Remove escaped (and ``doomed``) particles, sort spatially, rebuild pair and wall lists
+        with their histories.
 
         Called at a moment when the walls' world positions are those of ``self.time``."""
-        self._remove_escaped()
+        kept = self._kept_particles(doomed)
         g = self.grid
-        cell_of, cell_start, order = bin_particles(self.pos, self.domain_lo, g.cell_size, g.dims)
-        self._permute(order)
+        pos = self.pos if kept is None else self.pos[kept]
+        cell_of, cell_start, order = bin_particles(pos, self.domain_lo, g.cell_size, g.dims)
+        new_to_old = order if kept is None else kept[order]
+        old_to_new = np.full(self.n_particles, -1, dtype=np.int64)
+        old_to_new[new_to_old] = np.arange(new_to_old.size)
+        self._permute_particles(new_to_old)
         n = self.n_particles
         cell_of = cell_of[order]
         slots = np.arange(n, dtype=np.int64)  # after the sort, cell c holds slots cell_start[c]...
-        old_keys = self.pair_i.astype(np.int64) * n + self.pair_j
         start, pj = half_pair_list(self.pos, self.rad, self.skin, cell_of, cell_start, slots, g.dims)
-        pi = np.repeat(np.arange(n, dtype=np.int32), np.diff(start))
-        src = match_sorted_keys(old_keys, pi.astype(np.int64) * n + pj)
-        hit = src >= 0
         hist = np.zeros((pj.size, 6))
-        hist[hit] = self.pair_hist[src[hit]]
+        state = np.zeros(pj.size if self.has_bonds else 0, dtype=np.int8)
+        ref = np.zeros(pj.size if self.has_bonds else 0)
+        lost = carry_pair_state(old_to_new, self.pair_i, self.pair_j, self.pair_hist,
+                                self.bond_state, self.bond_ref, start, pj, hist, state, ref)
         if self.has_bonds:
-            state = np.zeros(pj.size, dtype=np.int8)
-            ref = np.zeros(pj.size)
-            state[hit] = self.bond_state[src[hit]]
-            ref[hit] = self.bond_ref[src[hit]]
-            self.bonds_lost_by_separation += self.bonds_intact - int(np.sum(state == BOND_INTACT))
+            self.bonds_lost_by_separation += int(lost.sum())
             self.bond_state, self.bond_ref = state, ref
-        self.pair_start, self.pair_i, self.pair_j, self.pair_hist = start, pi, pj, hist
+        self.pair_start, self.pair_j, self.pair_hist = start, pj, hist
+        self.pair_i = np.repeat(np.arange(n, dtype=np.int32), np.diff(start))
         self.jstart, self.jlist = transpose_pairs(n, pj)
-        self.pair_out = np.zeros((pj.size, 9))
+        self.pair_out = np.zeros((pj.size, PAIR_OUT_COLS))
         self.pair_active = np.ones(pj.size, dtype=np.int8)
         self.broken = np.zeros(pj.size if self.has_bonds else 0, dtype=np.int8)
         # wall candidates, sorted by particle then primitive
-        nprim = max(len(self.walls), 1)
-        old_cand_keys = self.cand_p * nprim + self.cand_k
         self._update_tool_world(self.time)
         cp, ck = wall_candidates(self.pos, self.rad, self.skin, self.walls.ptypes, self.walls.world,
                                  self.walls.active, self.domain_lo, g.cell_size, g.dims,
                                  cell_start, slots)
-        keys = cp * nprim + ck
-        srt = np.argsort(keys, kind="stable")
-        cp, ck, keys = cp[srt], ck[srt], keys[srt]
-        csrc = match_sorted_keys(old_cand_keys, keys)
+        srt = np.argsort(cp * max(len(self.walls), 1) + ck, kind="stable")
+        cp, ck = cp[srt], ck[srt]
+        cand_start = np.searchsorted(cp, np.arange(n + 1)).astype(np.int64)
         chist = np.zeros((cp.size, 6))
-        chit = csrc >= 0
-        chist[chit] = self.cand_hist[csrc[chit]]
-        self.cand_p, self.cand_k, self.cand_hist = cp, ck, chist
-        self.cand_start = np.searchsorted(cp, np.arange(n + 1)).astype(np.int64)
+        carry_wall_state(old_to_new, self.cand_p, self.cand_k, self.cand_hist, cand_start, ck, chist)
+        self.cand_p, self.cand_k, self.cand_hist, self.cand_start = cp, ck, chist, cand_start
         self.cand_out = np.zeros((cp.size, 6))
         self.tool_cands = np.flatnonzero(self.walls.owner[ck] >= 0).astype(np.int64)
         self.pos_ref = self.pos.copy()

@@ -30,6 +30,8 @@ def _add_measure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fps", type=float, default=None, help="override the video's frame rate")
     p.add_argument("--window", type=float, nargs=2, default=(0.2, 0.7), metavar=("LO", "HI"),
                    help="flank height window as fractions of pile height (default 0.2 0.7)")
+    p.add_argument("--no-perspective", action="store_true",
+                   help="do not correct the camera's keystone from the frame's vertical/horizontal edges")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--out", metavar="DIR", help="write the audit image and JSON into DIR")
 
@@ -41,7 +43,7 @@ def _run_measure(a: argparse.Namespace) -> int:
     if not (0 <= lo < hi <= 1):
         raise MeasurementError(f"invalid --window {lo} {hi}: need 0 <= LO < HI <= 1")
     kw = dict(px_per_m=a.px_per_m, marker_size_m=a.marker_size_m, aruco_dict=a.aruco_dict,
-              require_scale=a.require_scale, window=(lo, hi))
+              require_scale=a.require_scale, window=(lo, hi), perspective=not a.no_perspective)
     if a.video:
         res = measure_file(a.video, "video", fps=a.fps, **kw)
         stem = os.path.splitext(os.path.basename(a.video))[0]

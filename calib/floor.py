@@ -23,21 +23,30 @@ relative to this line, which removes camera tilt.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
 
 from .errors import FloorNotFoundError
 
-__all__ = ["FloorLine", "detect_floor"]
+__all__ = ["FloorLine", "EdgeLine", "detect_floor", "detect_lines"]
 
 
 @dataclass
 class FloorLine:
+    """The floor line ``y = a + b x`` in the image and the map from image pixels
+    to the floor frame (u along the floor, v height above it).
+
+    Without ``T`` the floor frame is the image rotated by the floor's tilt.  With
+    ``T`` (a 3x3 homography, ``[u, v, 1] ~ T [x, y, 1]``, set by
+    :func:`calib.perspective.rectify`) it also removes the camera's perspective.
+    """
+
     a: float  # y intercept at x = 0 (full-resolution pixels)
     b: float  # slope dy/dx
     n_support: int = 0
+    T: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     @property
     def tilt_deg(self) -> float:
@@ -46,22 +55,35 @@ class FloorLine:
     def y_at(self, x):
         return self.a + self.b * np.asarray(x, float)
 
+    def with_frame(self, T) -> "FloorLine":
+        """The same floor line with the image -> floor-frame homography ``T``."""
+        return FloorLine(self.a, self.b, self.n_support, None if T is None else np.asarray(T, float))
+
     def to_floor_frame(self, x, y):
         """(u along the floor, v = height above the floor, positive upward)."""
-        n = np.hypot(1.0, self.b)
         x = np.asarray(x, float)
+        if self.T is not None:
+            return _apply_h(self.T, x, np.asarray(y, float))
+        n = np.hypot(1.0, self.b)
         dy = np.asarray(y, float) - self.a
         u = (x + self.b * dy) / n
         v = (self.b * x - dy) / n
         return u, v
 
     def from_floor_frame(self, u, v):
-        n = np.hypot(1.0, self.b)
         u = np.asarray(u, float)
         v = np.asarray(v, float)
+        if self.T is not None:
+            return _apply_h(np.linalg.inv(self.T), u, v)
+        n = np.hypot(1.0, self.b)
         x = (u + self.b * v) / n
         y = self.a + (self.b * u - v) / n
         return x, y
+
+
+def _apply_h(M, x, y):
+    w = M[2, 0] * x + M[2, 1] * y + M[2, 2]
+    return (M[0, 0] * x + M[0, 1] * y + M[0, 2]) / w, (M[1, 0] * x + M[1, 1] * y + M[1, 2]) / w
 
 
 def _ransac_lines(px, py, sg, width, rng, max_lines=5, tol=1.5, iters=500):
@@ -99,9 +121,11 @@ def _ransac_lines(px, py, sg, width, rng, max_lines=5, tol=1.5, iters=500):
     return lines
 
 
-def detect_floor(gray: np.ndarray, seed: int = 0) -> FloorLine:
-    """Detect the floor line in a grey image (uint8 or float)."""
-    g = np.asarray(gray, np.float32)
+def _edge_candidates(g: np.ndarray, exclude: np.ndarray | None = None):
+    """Candidate edge points of near-horizontal edges on a <= 640 px copy:
+    the 4 strongest local maxima of |dI/dy| per column.  Returns
+    ``(s, px, py, sg, w)``: scale factor, column and row of each candidate (small
+    image), sign of the gradient, small-image width."""
     H, W = g.shape
     s = min(1.0, 640.0 / max(H, W))
     small = cv2.resize(g, (max(1, round(W * s)), max(1, round(H * s))), interpolation=cv2.INTER_AREA) if s < 1 else g
@@ -113,6 +137,9 @@ def detect_floor(gray: np.ndarray, seed: int = 0) -> FloorLine:
     pk = np.zeros_like(a, bool)
     pk[1:-1] = (a[1:-1] >= a[:-2]) & (a[1:-1] > a[2:]) & (a[1:-1] > thr)
     pk[: max(2, h // 50)] = False
+    if exclude is not None:
+        ex = cv2.resize(np.asarray(exclude, np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0
+        pk &= ~ex
     am = np.where(pk, a, 0)
     k = 4
     top = np.argpartition(-am, k, axis=0)[:k]  # rows of the k strongest per column
@@ -122,17 +149,15 @@ def detect_floor(gray: np.ndarray, seed: int = 0) -> FloorLine:
     py = top[ok].astype(float)
     px = cols[ok].astype(float)
     sg = np.sign(gy[top[ok], cols[ok]])
-    if len(px) < 10:
-        raise FloorNotFoundError("no floor line found: the image has no horizontal edge")
-    rng = np.random.default_rng(seed)
-    lines = _ransac_lines(px, py, sg, w, rng)
-    cand = [L for L in lines if L[0] >= 0.25 * w]
-    if not cand:
-        raise FloorNotFoundError("no floor line found: no horizontal edge spans 25% of the image width")
-    # lowest line = largest y at the image centre
-    score, a0, b0, sgn, xs = max(cand, key=lambda L: L[1] + L[2] * w / 2)
-    # full-resolution refinement
-    gf = cv2.GaussianBlur(g, (0, 0), 1.0)
+    return s, px, py, sg, w
+
+
+def _refine_line(g: np.ndarray, gf: np.ndarray, a0: float, b0: float, xs: np.ndarray, s: float):
+    """Full-resolution refinement of a coarse line ``y = a0/s + b0 x`` supported by
+    the small-image columns ``xs``: parabolic sub-pixel gradient peak per column
+    near the line, Huber-weighted least squares.  ``gf`` is ``g`` blurred (sigma 1).
+    Returns ``(a, b, X)`` (X: the full-resolution columns used) or a reason string."""
+    H, W = g.shape
     a_full, b_full = a0 / s, b0
     xs_full = np.unique(np.clip(np.round(np.repeat(xs / s, int(np.ceil(1 / s))) + np.tile(np.arange(int(np.ceil(1 / s))), len(xs))), 0, W - 1).astype(int))
     rad = int(np.ceil(2.0 / s)) + 2
@@ -142,7 +167,7 @@ def detect_floor(gray: np.ndarray, seed: int = 0) -> FloorLine:
     valid = (rows >= 1).all(1) & (rows < H - 1).all(1)
     xs_full, rows, yc = xs_full[valid], rows[valid], yc[valid]
     if len(xs_full) < 10:
-        raise FloorNotFoundError("no floor line found: edge too close to the image border")
+        return "edge too close to the image border"
     gyf = np.abs(gf[rows + 1, xs_full[:, None]] - gf[rows - 1, xs_full[:, None]]) * 0.5
     j = np.argmax(gyf, axis=1)
     j = np.clip(j, 1, len(offs) - 2)
@@ -154,7 +179,7 @@ def detect_floor(gray: np.ndarray, seed: int = 0) -> FloorLine:
     X = xs_full[good].astype(float)
     Y = rows[ii, j][good] + d[good]
     if len(X) < 10:
-        raise FloorNotFoundError("no floor line found: edge too weak at full resolution")
+        return "edge too weak at full resolution"
     # Huber IRLS
     wts = np.ones(len(X))
     coef = np.array([a_full, b_full])
@@ -165,4 +190,61 @@ def detect_floor(gray: np.ndarray, seed: int = 0) -> FloorLine:
         sc = max(1.4826 * np.median(np.abs(r)), 0.1)
         u = np.abs(r) / (1.345 * sc)
         wts = np.sqrt(np.where(u <= 1, 1.0, 1.0 / np.maximum(u, 1e-9)))
-    return FloorLine(float(coef[0]), float(coef[1]), int(len(X)))
+    return float(coef[0]), float(coef[1]), X
+
+
+@dataclass
+class EdgeLine:
+    """A straight edge ``y = a + b x`` supported over columns ``x0..x1``
+    (full-resolution pixels; for a search on the transposed image read
+    ``x = a + b y`` over rows ``x0..x1``)."""
+
+    a: float
+    b: float
+    x0: float
+    x1: float
+    n_support: int
+
+
+def detect_lines(gray: np.ndarray, max_lines: int = 8, exclude: np.ndarray | None = None,
+                 seed: int = 0) -> list:
+    """All near-horizontal (|tilt| <= 15 deg) straight edges found by the floor
+    detector's RANSAC, each refined at full resolution (:class:`EdgeLine`).
+    Pixels where ``exclude`` is non-zero give no candidates.  Pass the transposed
+    image to find near-vertical edges."""
+    g = np.asarray(gray, np.float32)
+    s, px, py, sg, w = _edge_candidates(g, exclude)
+    if len(px) < 10:
+        return []
+    lines = _ransac_lines(px, py, sg, w, np.random.default_rng(seed), max_lines=max_lines)
+    gf = cv2.GaussianBlur(g, (0, 0), 1.0)
+    out = []
+    for score, a0, b0, _, xs in lines:
+        r = _refine_line(g, gf, a0, b0, xs, s)
+        if isinstance(r, str):
+            continue
+        a, b, X = r
+        out.append(EdgeLine(a, b, float(X.min()), float(X.max()), int(len(X))))
+    return out
+
+
+def detect_floor(gray: np.ndarray, seed: int = 0) -> FloorLine:
+    """Detect the floor line in a grey image (uint8 or float)."""
+    g = np.asarray(gray, np.float32)
+    s, px, py, sg, w = _edge_candidates(g)
+    if len(px) < 10:
+        raise FloorNotFoundError("no floor line found: the image has no horizontal edge")
+    rng = np.random.default_rng(seed)
+    lines = _ransac_lines(px, py, sg, w, rng)
+    cand = [L for L in lines if L[0] >= 0.25 * w]
+    if not cand:
+        raise FloorNotFoundError("no floor line found: no horizontal edge spans 25% of the image width")
+    # lowest line = largest y at the image centre
+    score, a0, b0, sgn, xs = max(cand, key=lambda L: L[1] + L[2] * w / 2)
+    # full-resolution refinement
+    gf = cv2.GaussianBlur(g, (0, 0), 1.0)
+    r = _refine_line(g, gf, a0, b0, xs, s)
+    if isinstance(r, str):
+        raise FloorNotFoundError(f"no floor line found: {r}")
+    a, b, X = r
+    return FloorLine(a, b, int(len(X)))

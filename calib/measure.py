@@ -33,6 +33,7 @@ from .errors import FlowNotStoppedError, InputError, MeasurementError, NoFlowErr
 from .flanks import PileGeometry, fit_flanks
 from .floor import detect_floor
 from .flow import FlowTracker
+from .perspective import Rectification, rectify
 from .scale import resolve_scale
 from .segment import contrast, illumination_model, segment_pile, to_gray
 from .video_io import as_bgr, iter_frames, open_video, read_image
@@ -63,6 +64,8 @@ class MeasurementResult:
     floor_tilt_deg: float
     material_polarity: str
     source: str | None = None
+    perspective: str | None = None  # perspective correction applied ("vertical+horizontal", ...) or why not
+    perspective_correction_deg: float = 0.0  # mean angle change made by the perspective correction
     # internals for the audit image (not serialised)
     _audit: dict = field(default=None, repr=False, compare=False)
 
@@ -92,14 +95,36 @@ def atomic_write_bytes(path: str, data: bytes) -> None:
         fh.write(data)
 
 
-def _geometry(gray, background, floor, polarity=None, lo=0.2, hi=0.7):
+def _geometry(gray, background, floor, polarity=None, lo=0.2, hi=0.7, rect=None, rect_img=None, perspective=True):
+    """Segment and fit.  ``rect``: a :class:`calib.perspective.Rectification` to
+    reuse; else one is estimated on ``rect_img`` (default ``gray``) when
+    ``perspective`` is true."""
     d = contrast(gray, background)
     mask, pol, thr = segment_pile(d, floor, polarity)
-    geo = fit_flanks(mask, floor, lo, hi, edge_img=(pol * d).astype(np.float32))
-    return geo, mask, pol, thr
+    if rect is None:
+        if perspective:
+            rect = rectify(gray if rect_img is None else rect_img, floor, mask)
+        else:
+            rect = Rectification(floor, "off", 0, 0, 0.0, [], [])
+    geo = fit_flanks(mask, rect.floor, lo, hi, edge_img=(pol * d).astype(np.float32))
+    return geo, mask, pol, thr, rect, d
 
 
-def _result(geo: PileGeometry, floor, pol, scale, source, extra_unc=0.0, **kw):
+def _uncorrected_deg(geo: PileGeometry, rect, floor) -> float:
+    """Mean flank angle of the fitted lines measured in the plain (tilt-only) floor frame."""
+    if not rect.applied:
+        return 0.5 * (geo.left.angle_deg + geo.right.angle_deg)
+    out = []
+    for F in (geo.left, geo.right):
+        (cu, cv), (du, dv) = F.point, F.direction
+        ts = (np.array(geo.window) * geo.height_px - cv) / dv
+        x, y = rect.floor.from_floor_frame(cu + ts * du, cv + ts * dv)
+        u, v = floor.to_floor_frame(x, y)
+        out.append(math.degrees(math.atan2(abs(v[1] - v[0]), abs(u[1] - u[0]))))
+    return 0.5 * (out[0] + out[1])
+
+
+def _result(geo: PileGeometry, floor, pol, scale, source, extra_unc=0.0, rect=None, **kw):
     L, R = geo.left.angle_deg, geo.right.angle_deg
     unc = math.hypot(0.5 * math.hypot(geo.left_unc_deg, geo.right_unc_deg), extra_unc)
     px_per_m, src = scale
@@ -118,28 +143,34 @@ def _result(geo: PileGeometry, floor, pol, scale, source, extra_unc=0.0, **kw):
         floor_tilt_deg=round(floor.tilt_deg, 3),
         material_polarity="light" if pol > 0 else "dark",
         source=source,
+        perspective=None if rect is None else rect.status,
+        perspective_correction_deg=0.0 if rect is None else round(0.5 * (L + R) - _uncorrected_deg(geo, rect, floor), 3),
         **kw,
     )
 
 
 def measure_image(img, px_per_m=None, marker_size_m=None, aruco_dict="DICT_4X4_50",
-                  require_scale=False, window=(0.2, 0.7), source=None) -> MeasurementResult:
-    """Measure the settled pile in one image (``uint8`` grey/BGR/RGB array)."""
+                  require_scale=False, window=(0.2, 0.7), source=None, perspective=True) -> MeasurementResult:
+    """Measure the settled pile in one image (``uint8`` grey/BGR/RGB array).
+
+    ``perspective``: correct the camera's keystone from the frame's vertical and
+    horizontal reference edges (:mod:`calib.perspective`) when there are any."""
     bgr = as_bgr(img)
     gray = to_gray(bgr)
     floor = detect_floor(gray)
     bg = illumination_model(gray, floor)
-    geo, mask, pol, _ = _geometry(gray, bg, floor, None, *window)
+    geo, mask, pol, _, rect, _ = _geometry(gray, bg, floor, None, *window, perspective=perspective)
     scale = resolve_scale(gray, px_per_m, marker_size_m, aruco_dict, require_scale)
-    r = _result(geo, floor, pol, scale, source, frames_used=[0, 0], flowed=None, flow_onset_s=None,
+    r = _result(geo, floor, pol, scale, source, rect=rect, frames_used=[0, 0], flowed=None, flow_onset_s=None,
                 flow_end_s=None, discharge_duration_s=None, discharge_curve=None, fps=None, frame_count=1)
-    r._audit = dict(image=bgr, mask=mask, floor=floor, geo=geo)
+    r._audit = dict(image=bgr, mask=mask, floor=rect.floor, geo=geo, rect=rect)
     return r
 
 
 def measure_video(path, px_per_m=None, marker_size_m=None, aruco_dict="DICT_4X4_50",
-                  require_scale=False, fps=None, window=(0.2, 0.7), n_bg=5) -> MeasurementResult:
-    """Measure a hopper-test video file."""
+                  require_scale=False, fps=None, window=(0.2, 0.7), n_bg=5, perspective=True) -> MeasurementResult:
+    """Measure a hopper-test video file.  The perspective correction is estimated
+    on the final settled image (empty hopper, no stream), the pile excluded."""
     cap, fps, _ = open_video(path, fps)
     try:
         tracker = None
@@ -189,24 +220,24 @@ def measure_video(path, px_per_m=None, marker_size_m=None, aruco_dict="DICT_4X4_
     bgf = np.median(np.stack(bg_full), 0).astype(np.float32)
     final = acc / max(n_acc, 1)
     floor = detect_floor(bgf)
-    geo, mask, pol, _ = _geometry(final, bgf, floor, None, *window)
+    geo, mask, pol, _, rect, _ = _geometry(final, bgf, floor, None, *window, perspective=perspective)
     # frame-to-frame scatter of the mean angle over individual settled frames
     per = []
     for g in keep:
         try:
-            gg, _, _, _ = _geometry(g, bgf, floor, pol, *window)
+            gg = _geometry(g, bgf, floor, pol, *window, rect=rect)[0]
             per.append(0.5 * (gg.left.angle_deg + gg.right.angle_deg))
         except MeasurementError:
             pass
     scatter = float(np.std(per)) if len(per) >= 2 else 0.0
     scale = resolve_scale(final.astype(np.uint8), px_per_m, marker_size_m, aruco_dict, require_scale)
     t, rel = tracker.discharge_curve(mask, fps)
-    r = _result(geo, floor, pol, scale, os.fspath(path), extra_unc=scatter,
+    r = _result(geo, floor, pol, scale, os.fspath(path), extra_unc=scatter, rect=rect,
                 frames_used=[int(first_acc), int(n - 1)], flowed=True,
                 flow_onset_s=round(onset / fps, 6), flow_end_s=round(end / fps, 6),
                 discharge_duration_s=round((end - onset + 1) / fps, 6),
                 discharge_curve={"t_s": t, "relative": rel}, fps=round(fps, 6), frame_count=int(n))
-    r._audit = dict(image=last_bgr, mask=mask, floor=floor, geo=geo)
+    r._audit = dict(image=last_bgr, mask=mask, floor=rect.floor, geo=geo, rect=rect)
     return r
 
 
@@ -236,6 +267,10 @@ def render_audit(result: MeasurementResult) -> np.ndarray:
     fs = max(0.4, max(H, W) / 1800)
     x0, x1 = 0, W - 1
     cv2.line(img, (x0, int(round(floor.y_at(x0)))), (x1, int(round(floor.y_at(x1)))), (255, 0, 0), lw, cv2.LINE_AA)
+    rect = a.get("rect")
+    if rect is not None and rect.applied:
+        for x0_, y0_, x1_, y1_ in rect.vertical_edges + rect.horizontal_edges:
+            cv2.line(img, (int(round(x0_)), int(round(y0_))), (int(round(x1_)), int(round(y1_))), (255, 0, 255), lw, cv2.LINE_AA)
     uv, xy = geo.contour_uv, geo.contour_xy
     lo, hi = geo.window
     v = uv[:, 1]
@@ -258,7 +293,7 @@ def render_audit(result: MeasurementResult) -> np.ndarray:
         cv2.line(img, (int(xs[0]), int(ys[0])), (int(xs[1]), int(ys[1])), (200, 200, 200), 1, cv2.LINE_AA)
     txt = f"repose {result.repose_angle_deg:.2f} +- {result.repose_angle_uncertainty_deg:.2f} deg  tilt {floor.tilt_deg:.2f} deg"
     cv2.putText(img, txt, (10, int(30 * fs * 1.5)), cv2.FONT_HERSHEY_SIMPLEX, fs, (255, 255, 255), lw + 1, cv2.LINE_AA)
-    cv2.putText(img, "green: segmentation  blue: floor  yellow: flank fits  red: excluded tip  orange: excluded toe",
+    cv2.putText(img, "green: segmentation  blue: floor  magenta: perspective reference edges  yellow: flank fits  red: excluded tip  orange: excluded toe",
                 (10, H - 10), cv2.FONT_HERSHEY_SIMPLEX, fs * 0.7, (255, 255, 255), lw, cv2.LINE_AA)
     return img
 

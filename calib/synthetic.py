@@ -24,7 +24,9 @@ so the flank angles are exact away from the tip and the toe.
 Degradations (:class:`Degradations`), each with a strength parameter, applied
 in this order: lighting gradient and soft shadow (multiplicative, scene
 frame), motion blur of the falling stream, camera tilt and a perspective
-homography (one warp), Gaussian sensor noise, JPEG compression.  Videos add
+homography (one warp; optionally also a pinhole camera turned about its
+centre, ``camera_pitch_deg``/``camera_yaw_deg``), Gaussian sensor noise, JPEG
+compression.  Videos add
 the codec's own compression (mp4v for ``.mp4``, MJPG for ``.avi``).
 
 Everything is seeded: the same arguments give the same pixels.
@@ -46,6 +48,7 @@ __all__ = [
     "render_still",
     "write_video",
     "pile_profile",
+    "camera_rotation_homography",
 ]
 
 
@@ -105,6 +108,12 @@ class Degradations:
     jpeg_quality: int = 0  # 0 = off, else JPEG quality (realistic: 60)
     motion_blur_px: int = 0  # vertical blur length of the falling stream (realistic: 25)
     portrait: bool = False  # swap width and height of the frame
+    # pinhole camera turned about its centre (a physical keystone, unlike the corner-shift
+    # ``perspective`` above): pitch about the image x axis, yaw about the image y axis, focal
+    # length as a fraction of the frame's long side, principal point at the frame centre
+    camera_pitch_deg: float = 0.0
+    camera_yaw_deg: float = 0.0
+    focal_frac: float = 1.0
 
     @classmethod
     def realistic(cls, **over) -> "Degradations":
@@ -176,6 +185,23 @@ def _hopper_poly(scene: Scene) -> np.ndarray:
         [[xc - top_hw, top_y], [xc + top_hw, top_y], [xc + out_hw, out_y], [xc - out_hw, out_y]],
         np.float64,
     )
+
+
+def camera_rotation_homography(W: int, H: int, pitch_deg: float, yaw_deg: float, focal_frac: float = 1.0):
+    """Image-to-image homography of a pinhole camera (square pixels, principal
+    point at the frame centre, focal length ``focal_frac * max(W, H)``) turned by
+    ``pitch`` about its x axis and ``yaw`` about its y axis: ``K R K^-1``, preceded
+    by the shift in the scene plane (a camera translation parallel to it) that
+    keeps the scene point seen at the frame centre there."""
+    f = focal_frac * max(W, H)
+    K = np.array([[f, 0, W / 2.0], [0, f, H / 2.0], [0, 0, 1.0]])
+    a, b = np.radians(pitch_deg), np.radians(yaw_deg)
+    Rx = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+    Ry = np.array([[np.cos(b), 0, np.sin(b)], [0, 1, 0], [-np.sin(b), 0, np.cos(b)]])
+    G = K @ Rx @ Ry @ np.linalg.inv(K)
+    q = np.linalg.solve(G, [W / 2.0, H / 2.0, 1.0])
+    q = q[:2] / q[2]
+    return G @ np.array([[1, 0, q[0] - W / 2.0], [0, 1, q[1] - H / 2.0], [0, 0, 1.0]])
 
 
 def _tones(scene: Scene):
@@ -272,6 +298,9 @@ class _Renderer:
         dst = np.float32([[p * W, p * 0.3 * H], [W - p * W, 0], [W, H], [0, H - p * 0.5 * H]])
         P = cv2.getPerspectiveTransform(src, dst)
         self.M = (P @ Rh) if (p or deg.tilt_deg) else None
+        if deg.camera_pitch_deg or deg.camera_yaw_deg:
+            self.M = camera_rotation_homography(W, H, deg.camera_pitch_deg, deg.camera_yaw_deg,
+                                                deg.focal_frac) @ (np.eye(3) if self.M is None else self.M)
 
     # ------------------------------------------------------------------
     def frame(self, scale: float, flowing: bool, hopper_fill: float, rng: np.random.Generator) -> np.ndarray:

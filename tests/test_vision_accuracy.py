@@ -74,10 +74,20 @@ def test_scale_from_aruco_and_user():
     assert r.px_per_m is None and r.pile_height_m is None and r.pile_base_width_m is None
 
 
-@pytest.mark.xfail(reason="known weakness: uncorrected 3% keystone in portrait frames biases the left "
-                          "flank by up to ~1.9 deg (see studies/vision_accuracy/README.md)", strict=False)
-def test_combined_portrait_known_weak_case():
+def test_combined_portrait_perspective_corrected():
+    """Formerly the known weak case (xfail): the 3 % keystone in a portrait frame
+    biased the left flank by ~1.9 deg.  The vanishing-point rectification
+    (calib.perspective, rig posts + cross-bar/hopper rim) brings it within 1.5 deg;
+    without it the same image still fails (the test is sensitive to the method)."""
     sc = Scene(angle_left_deg=40, angle_right_deg=25, rig=True, material="dark", seed=104)
     img, t = render_still(sc, Degradations.realistic(portrait=True))
     r = measure_image(img)
+    assert r.perspective == "vertical+horizontal"
     assert abs(r.repose_angle_left_deg - 40) <= 1.5
+    assert abs(r.repose_angle_right_deg - 25) <= 1.5
+    r0 = measure_image(img, perspective=False)
+    assert r0.perspective == "off" and r0.perspective_correction_deg == 0.0
+    assert abs(r0.repose_angle_left_deg - 40) > 1.5
+    # the correction removes a positive bias; the reported correction is the angle change
+    assert r.perspective_correction_deg < -0.1
+    assert r.repose_angle_deg == pytest.approx(r0.repose_angle_deg + r.perspective_correction_deg, abs=0.05)

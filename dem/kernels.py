@@ -31,15 +31,16 @@ PAIR_OUT_COLS = 6
 
 @njit(cache=True, parallel=True)
 def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_state, bond_ref,
-                table, dt, out, broken, active, gravity, force, torque):
+                table, dt, out, active, gravity, force, torque):
     """Gravity plus i's side of every listed pair into ``force[i]``/``torque[i]``; the reaction
-    data for j into ``out[p]``; ``broken[p]`` = 1 when a bond broke.
+    data for j into ``out[p]``. Returns the number of bonds that broke in this call.
 
     Pairs are visited per particle i (CSR ``pair_start``), so i's data is loaded once.
     ``active[p]`` = 1 when the pair interacts this step (its ``out`` row is valid); pairs that are
     apart skip all writes except the one that clears their history when they separate."""
     n = pos.shape[0]
     has_bonds = bond_state.shape[0] > 0
+    nbroken = 0
     for i in prange(n):
         xi = pos[i, 0]
         yi = pos[i, 1]
@@ -59,8 +60,6 @@ def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_st
             d2 = dx * dx + dy * dy + dz * dz
             rsum = ri + rad[j]
             intact = has_bonds and bond_state[p] == 1
-            if has_bonds:
-                broken[p] = 0
             if d2 >= rsum * rsum and not intact:
                 if active[p] != 0:
                     for k in range(6):
@@ -93,8 +92,7 @@ def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_st
             fn, ftx, fty, ftz, mrx, mry, mrz, b = contact_force(
                 table, mat[i], mat[j], delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, r_eff, m_eff,
                 dt, hist, p, bond_state, bond_ref)
-            if has_bonds:
-                broken[p] = b
+            nbroken += b
             cfx = fn * nx + ftx
             cfy = fn * ny + fty
             cfz = fn * nz + ftz
@@ -121,6 +119,7 @@ def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_st
         torque[i, 0] = tx
         torque[i, 1] = ty
         torque[i, 2] = tz
+    return nbroken
 
 
 @njit(cache=True)
@@ -271,8 +270,10 @@ def gather_forces(pos, vel, omg, rad, mass, mat, force, torque, local_damping, j
 
 
 @njit(cache=True, parallel=True)
-def kick_drift(pos, vel, omg, force, torque, inv_mass, inv_inertia, dt, pos_ref, disp2):
-    """Opening half kick, then x += v dt; disp2[i] = squared displacement since the rebuild."""
+def kick_drift(pos, vel, omg, force, torque, inv_mass, inv_inertia, dt, pos_ref, disp2, limit2):
+    """Opening half kick, then x += v dt; disp2[i] = squared displacement since the rebuild.
+    Returns how many particles moved more than sqrt(limit2) or are not finite."""
+    exceeding = 0
     for i in prange(pos.shape[0]):
         a = 0.5 * dt * inv_mass[i]
         b = 0.5 * dt * inv_inertia[i]
@@ -284,6 +285,9 @@ def kick_drift(pos, vel, omg, force, torque, inv_mass, inv_inertia, dt, pos_ref,
             d = pos[i, k] - pos_ref[i, k]
             s += d * d
         disp2[i] = s
+        if not (s <= limit2):
+            exceeding += 1
+    return exceeding
 
 
 @njit(cache=True)
@@ -321,18 +325,18 @@ def accumulate_tool_loads(tool_cands, cand_prim, prim_owner, cand_out, last, tot
 def prime_forces(state, pairs, cands, prims, tools, table, params, counters):
     """Forces and torques at the current positions without a step (dt = 0: no history change)."""
     pos, vel, omg, force, torque, rad, mass, inv_mass, inv_inertia, mat, pos_ref, disp2 = state
-    pair_start, pair_i, pair_j, jstart, jlist, hist, bond_state, bond_ref, pair_out, broken, active = pairs
+    pair_start, pair_i, pair_j, jstart, jlist, hist, bond_state, bond_ref, pair_out, active = pairs
     cand_start, cand_prim, cand_hist, cand_out, tool_cands = cands
     ptypes, body, world, prim_mat, prim_owner, prim_group, prim_active = prims
     tool_R, tool_x, tool_v, tool_w, tool_disp, tool_last, tool_total = tools
     update_tool_primitives(ptypes, body, world, prim_owner, tool_R[0], tool_x[0])
-    pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_state, bond_ref,
-                table, 0.0, pair_out, broken, active, params[0:3], force, torque)
+    counters[0] += pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist,
+                               bond_state, bond_ref, table, 0.0, pair_out, active, params[0:3],
+                               force, torque)
     gather_forces(pos, vel, omg, rad, mass, mat, force, torque, params[3], jstart, jlist, pair_out,
-                  active, cand_start, cand_prim, cand_hist, cand_out, ptypes, world, prim_mat, prim_owner, prim_group, prim_active,
-                  tool_x[0], tool_v[0], tool_w[0], table, 0.0, inv_mass, inv_inertia)
-    for p in range(broken.shape[0]):
-        counters[0] += broken[p]
+                  active, cand_start, cand_prim, cand_hist, cand_out, ptypes, world, prim_mat,
+                  prim_owner, prim_group, prim_active, tool_x[0], tool_v[0], tool_w[0], table, 0.0,
+                  inv_mass, inv_inertia)
 
 
 @njit(cache=True)
@@ -344,7 +348,7 @@ def advance(nsteps, resume_after_rebuild, dt, state, pairs, cands, prims, tools,
     already drifted; rebuild, then call again with ``resume_after_rebuild=True``.
     """
     pos, vel, omg, force, torque, rad, mass, inv_mass, inv_inertia, mat, pos_ref, disp2 = state
-    pair_start, pair_i, pair_j, jstart, jlist, hist, bond_state, bond_ref, pair_out, broken, active = pairs
+    pair_start, pair_i, pair_j, jstart, jlist, hist, bond_state, bond_ref, pair_out, active = pairs
     cand_start, cand_prim, cand_hist, cand_out, tool_cands = cands
     ptypes, body, world, prim_mat, prim_owner, prim_group, prim_active = prims
     tool_R, tool_x, tool_v, tool_w, tool_disp, tool_last, tool_total = tools
@@ -354,22 +358,22 @@ def advance(nsteps, resume_after_rebuild, dt, state, pairs, cands, prims, tools,
     half_skin = math.sqrt(half_skin2)
     for s in range(nsteps):
         if not (s == 0 and resume_after_rebuild):
-            kick_drift(pos, vel, omg, force, torque, inv_mass, inv_inertia, dt, pos_ref, disp2)
-            bad = first_exceeding(disp2, half_skin2)
-            if bad >= 0:
+            if kick_drift(pos, vel, omg, force, torque, inv_mass, inv_inertia, dt, pos_ref,
+                          disp2, half_skin2) > 0:
+                bad = first_exceeding(disp2, half_skin2)
                 if not math.isfinite(disp2[bad]):
                     return s, STATUS_NONFINITE, bad
                 return s, STATUS_REBUILD, bad
             if tool_disp[s] > half_skin:
                 return s, STATUS_REBUILD, -1
         update_tool_primitives(ptypes, body, world, prim_owner, tool_R[s], tool_x[s])
-        pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_state,
-                    bond_ref, table, dt, pair_out, broken, active, gravity, force, torque)
+        counters[0] += pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist,
+                                   bond_state, bond_ref, table, dt, pair_out, active, gravity,
+                                   force, torque)
         gather_forces(pos, vel, omg, rad, mass, mat, force, torque, local_damping, jstart, jlist,
-                      pair_out, active, cand_start, cand_prim, cand_hist, cand_out, ptypes, world, prim_mat, prim_owner, prim_group, prim_active,
-                      tool_x[s], tool_v[s], tool_w[s], table, dt, inv_mass, inv_inertia)
-        for p in range(broken.shape[0]):
-            counters[0] += broken[p]
+                      pair_out, active, cand_start, cand_prim, cand_hist, cand_out, ptypes, world,
+                      prim_mat, prim_owner, prim_group, prim_active, tool_x[s], tool_v[s],
+                      tool_w[s], table, dt, inv_mass, inv_inertia)
         if tool_cands.shape[0] > 0 or tool_last.shape[0] > 0:
             accumulate_tool_loads(tool_cands, cand_prim, prim_owner, cand_out, tool_last, tool_total)
     return nsteps, STATUS_DONE, -1

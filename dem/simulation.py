@@ -380,7 +380,6 @@ class Simulation:
         self.jstart, self.jlist = transpose_pairs(n, pj)
         self.pair_out = np.zeros((pj.size, PAIR_OUT_COLS))
         self.pair_active = np.ones(pj.size, dtype=np.int8)
-        self.broken = np.zeros(pj.size if self.has_bonds else 0, dtype=np.int8)
         # wall candidates, sorted by particle then primitive
         self._update_tool_world(self.time)
         cp, ck = wall_candidates(self.pos, self.rad, self.skin, self.walls.ptypes, self.walls.world,
@@ -419,7 +418,6 @@ class Simulation:
         if not self.has_bonds:
             self.bond_state = np.zeros(self.pair_i.size, dtype=np.int8)
             self.bond_ref = np.zeros(self.pair_i.size)
-            self.broken = np.zeros(self.pair_i.size, dtype=np.int8)
             self.has_bonds = True
         pi, pj = self.pair_i, self.pair_j
         gap = np.linalg.norm(self.pos[pi] - self.pos[pj], axis=1) - self.rad[pi] - self.rad[pj]
@@ -492,7 +490,7 @@ class Simulation:
         state = (self.pos, self.vel, self.omg, self.force, self.torque, self.rad, self.mass,
                  self.inv_mass, self.inv_inertia, self.mat, self.pos_ref, self.disp2)
         pairs = (self.pair_start, self.pair_i, self.pair_j, self.jstart, self.jlist, self.pair_hist,
-                 self.bond_state, self.bond_ref, self.pair_out, self.broken, self.pair_active)
+                 self.bond_state, self.bond_ref, self.pair_out, self.pair_active)
         cands = (self.cand_start, self.cand_k, self.cand_hist, self.cand_out, self.tool_cands)
         prims = (self.walls.ptypes, self.walls.body, self.walls.world, self.walls.material,
                  self.walls.owner, self.walls.group, self.walls.active)

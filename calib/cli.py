@@ -25,6 +25,8 @@ def _add_measure(p: argparse.ArgumentParser) -> None:
     src.add_argument("--image", metavar="FILE", help="still image of the settled pile")
     p.add_argument("--px-per-m", type=float, default=None, help="known scale, pixels per metre")
     p.add_argument("--marker-size-m", type=float, default=None, help="side of an ArUco marker in view (m)")
+    p.add_argument("--object-width-m", type=float, default=None,
+                   help="outer width of the hopper's top rim (m): scale from its width measured in the frame")
     p.add_argument("--aruco-dict", default="DICT_4X4_50", help="ArUco dictionary name (default DICT_4X4_50)")
     p.add_argument("--require-scale", action="store_true", help="fail if no metric scale can be found")
     p.add_argument("--fps", type=float, default=None, help="override the video's frame rate")
@@ -42,8 +44,8 @@ def _run_measure(a: argparse.Namespace) -> int:
     lo, hi = a.window
     if not (0 <= lo < hi <= 1):
         raise MeasurementError(f"invalid --window {lo} {hi}: need 0 <= LO < HI <= 1")
-    kw = dict(px_per_m=a.px_per_m, marker_size_m=a.marker_size_m, aruco_dict=a.aruco_dict,
-              require_scale=a.require_scale, window=(lo, hi), perspective=not a.no_perspective)
+    kw = dict(px_per_m=a.px_per_m, marker_size_m=a.marker_size_m, object_width_m=a.object_width_m,
+              aruco_dict=a.aruco_dict, require_scale=a.require_scale, window=(lo, hi), perspective=not a.no_perspective)
     if a.video:
         res = measure_file(a.video, "video", fps=a.fps, **kw)
         stem = os.path.splitext(os.path.basename(a.video))[0]

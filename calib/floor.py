@@ -94,21 +94,31 @@ def _ransac_lines(px, py, sg, width, rng, max_lines=5, tol=1.5, iters=500):
         idx = np.flatnonzero(alive)
         if len(idx) < 10:
             break
-        best = None
         i1 = rng.choice(idx, iters)
         i2 = rng.choice(idx, iters)
-        for a, b in zip(i1, i2):
-            dx = px[b] - px[a]
-            if abs(dx) < width / 6:
-                continue
-            s = (py[b] - py[a]) / dx
-            if abs(s) > tmax:
-                continue
-            r = np.abs(py[idx] - (py[a] + s * (px[idx] - px[a])))
-            inl = idx[r < tol]
-            score = len(np.unique(px[inl]))
-            if best is None or score > best[0]:
-                best = (score, inl)
+        # all hypotheses at once (same result as testing them one by one: the first
+        # hypothesis with the largest number of distinct supporting columns wins)
+        dx = px[i2] - px[i1]
+        ok = np.abs(dx) >= width / 6
+        s = np.where(ok, (py[i2] - py[i1]) / np.where(ok, dx, 1.0), np.inf)
+        ok &= np.abs(s) <= tmax
+        best = None
+        if ok.any():
+            h = np.flatnonzero(ok)
+            order = np.argsort(px[idx], kind="stable")
+            ids = idx[order]
+            pxs, pys = px[ids], py[ids]
+            starts = np.flatnonzero(np.r_[True, pxs[1:] != pxs[:-1]])
+            scores = np.empty(len(h), int)
+            for c0 in range(0, len(h), 128):  # chunks bound the memory
+                hh = h[c0 : c0 + 128]
+                r = np.abs(pys[None, :] - (py[i1[hh], None] + s[hh, None] * (pxs[None, :] - px[i1[hh], None])))
+                inl = r < tol
+                scores[c0 : c0 + 128] = np.logical_or.reduceat(inl, starts, axis=1).sum(1)
+            k = int(np.argmax(scores))
+            a, sk = i1[h[k]], s[h[k]]
+            r = np.abs(py[idx] - (py[a] + sk * (px[idx] - px[a])))
+            best = (int(scores[k]), idx[r < tol])
         if best is None or best[0] < 8:
             break
         score, inl = best
@@ -121,13 +131,13 @@ def _ransac_lines(px, py, sg, width, rng, max_lines=5, tol=1.5, iters=500):
     return lines
 
 
-def _edge_candidates(g: np.ndarray, exclude: np.ndarray | None = None):
-    """Candidate edge points of near-horizontal edges on a <= 640 px copy:
+def _edge_candidates(g: np.ndarray, exclude: np.ndarray | None = None, max_side: float = 640.0):
+    """Candidate edge points of near-horizontal edges on a <= ``max_side`` px copy:
     the 4 strongest local maxima of |dI/dy| per column.  Returns
     ``(s, px, py, sg, w)``: scale factor, column and row of each candidate (small
     image), sign of the gradient, small-image width."""
     H, W = g.shape
-    s = min(1.0, 640.0 / max(H, W))
+    s = min(1.0, max_side / max(H, W))
     small = cv2.resize(g, (max(1, round(W * s)), max(1, round(H * s))), interpolation=cv2.INTER_AREA) if s < 1 else g
     small = cv2.GaussianBlur(small, (0, 0), 1.2)
     gy = cv2.Sobel(small, cv2.CV_32F, 0, 1, ksize=3)
@@ -207,16 +217,16 @@ class EdgeLine:
 
 
 def detect_lines(gray: np.ndarray, max_lines: int = 8, exclude: np.ndarray | None = None,
-                 seed: int = 0) -> list:
+                 seed: int = 0, max_side: float = 640.0, iters: int = 500) -> list:
     """All near-horizontal (|tilt| <= 15 deg) straight edges found by the floor
     detector's RANSAC, each refined at full resolution (:class:`EdgeLine`).
     Pixels where ``exclude`` is non-zero give no candidates.  Pass the transposed
     image to find near-vertical edges."""
     g = np.asarray(gray, np.float32)
-    s, px, py, sg, w = _edge_candidates(g, exclude)
+    s, px, py, sg, w = _edge_candidates(g, exclude, max_side)
     if len(px) < 10:
         return []
-    lines = _ransac_lines(px, py, sg, w, np.random.default_rng(seed), max_lines=max_lines)
+    lines = _ransac_lines(px, py, sg, w, np.random.default_rng(seed), max_lines=max_lines, iters=iters)
     gf = cv2.GaussianBlur(g, (0, 0), 1.0)
     out = []
     for score, a0, b0, _, xs in lines:

@@ -34,7 +34,7 @@ from .flanks import PileGeometry, fit_flanks
 from .floor import detect_floor
 from .flow import FlowTracker
 from .perspective import Rectification, rectify
-from .scale import resolve_scale
+from .scale import check_scale_args, hopper_rim_width_px, resolve_scale
 from .segment import contrast, illumination_model, segment_pile, to_gray
 from .video_io import as_bgr, iter_frames, open_video, read_image
 
@@ -150,17 +150,22 @@ def _result(geo: PileGeometry, floor, pol, scale, source, extra_unc=0.0, rect=No
 
 
 def measure_image(img, px_per_m=None, marker_size_m=None, aruco_dict="DICT_4X4_50",
-                  require_scale=False, window=(0.2, 0.7), source=None, perspective=True) -> MeasurementResult:
+                  require_scale=False, window=(0.2, 0.7), source=None, perspective=True,
+                  object_width_m=None) -> MeasurementResult:
     """Measure the settled pile in one image (``uint8`` grey/BGR/RGB array).
 
     ``perspective``: correct the camera's keystone from the frame's vertical and
-    horizontal reference edges (:mod:`calib.perspective`) when there are any."""
+    horizontal reference edges (:mod:`calib.perspective`) when there are any.
+    ``object_width_m``: outer width of the hopper's top rim, for the scale
+    (:func:`calib.scale.hopper_rim_width_px`)."""
+    check_scale_args(px_per_m, marker_size_m, object_width_m)
     bgr = as_bgr(img)
     gray = to_gray(bgr)
     floor = detect_floor(gray)
     bg = illumination_model(gray, floor)
-    geo, mask, pol, _, rect, _ = _geometry(gray, bg, floor, None, *window, perspective=perspective)
-    scale = resolve_scale(gray, px_per_m, marker_size_m, aruco_dict, require_scale)
+    geo, mask, pol, _, rect, d = _geometry(gray, bg, floor, None, *window, perspective=perspective)
+    scale = resolve_scale(gray, px_per_m, marker_size_m, aruco_dict, require_scale, object_width_m,
+                          lambda: hopper_rim_width_px(d, rect.floor, geo.apex_u, geo.height_px))
     r = _result(geo, floor, pol, scale, source, rect=rect, frames_used=[0, 0], flowed=None, flow_onset_s=None,
                 flow_end_s=None, discharge_duration_s=None, discharge_curve=None, fps=None, frame_count=1)
     r._audit = dict(image=bgr, mask=mask, floor=rect.floor, geo=geo, rect=rect)
@@ -168,9 +173,12 @@ def measure_image(img, px_per_m=None, marker_size_m=None, aruco_dict="DICT_4X4_5
 
 
 def measure_video(path, px_per_m=None, marker_size_m=None, aruco_dict="DICT_4X4_50",
-                  require_scale=False, fps=None, window=(0.2, 0.7), n_bg=5, perspective=True) -> MeasurementResult:
-    """Measure a hopper-test video file.  The perspective correction is estimated
-    on the final settled image (empty hopper, no stream), the pile excluded."""
+                  require_scale=False, fps=None, window=(0.2, 0.7), n_bg=5, perspective=True,
+                  object_width_m=None) -> MeasurementResult:
+    """Measure a hopper-test video file.  The perspective correction and the
+    hopper rim (``object_width_m``) are measured on the final settled image
+    (empty hopper, no stream), the pile excluded."""
+    check_scale_args(px_per_m, marker_size_m, object_width_m)
     cap, fps, _ = open_video(path, fps)
     try:
         tracker = None
@@ -230,7 +238,12 @@ def measure_video(path, px_per_m=None, marker_size_m=None, aruco_dict="DICT_4X4_
         except MeasurementError:
             pass
     scatter = float(np.std(per)) if len(per) >= 2 else 0.0
-    scale = resolve_scale(final.astype(np.uint8), px_per_m, marker_size_m, aruco_dict, require_scale)
+    def rim_px():  # the hopper is part of the temporal background: contrast against the still model
+        return hopper_rim_width_px(contrast(final, illumination_model(final, floor)), rect.floor,
+                                   geo.apex_u, geo.height_px)
+
+    scale = resolve_scale(final.astype(np.uint8), px_per_m, marker_size_m, aruco_dict, require_scale,
+                          object_width_m, rim_px)
     t, rel = tracker.discharge_curve(mask, fps)
     r = _result(geo, floor, pol, scale, os.fspath(path), extra_unc=scatter, rect=rect,
                 frames_used=[int(first_acc), int(n - 1)], flowed=True,

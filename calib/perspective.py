@@ -171,7 +171,7 @@ def rectify(gray: np.ndarray, floor: FloorLine, mask: np.ndarray | None = None) 
     # ---- 1. reference edges
     hsegs = [(np.array([0.0, floor.y_at(0.0)]), np.array([W - 1.0, floor.y_at(W - 1.0)]))]
     hw = [FLOOR_WEIGHT * W]
-    for L in detect_lines(g, max_lines=8, exclude=exclude):
+    for L in detect_lines(g, max_lines=6, exclude=exclude, max_side=480, iters=300):
         p, q = _seg_h(L)
         if L.n_support < MIN_HORIZ_LEN * W or _angle_between(q - p, e0) > MAX_DEV_DEG:
             continue
@@ -181,7 +181,7 @@ def rectify(gray: np.ndarray, floor: FloorLine, mask: np.ndarray | None = None) 
         hw.append(float(np.hypot(*(q - p))))
     vsegs, vw = [], []
     ex_t = None if exclude is None else np.ascontiguousarray(exclude.T)
-    for L in detect_lines(np.ascontiguousarray(g.T), max_lines=8, exclude=ex_t):
+    for L in detect_lines(np.ascontiguousarray(g.T), max_lines=6, exclude=ex_t, max_side=480, iters=300):
         p, q = _seg_v(L)  # p: top end (smaller row)
         top = max(height(p), height(q))
         h_floor = max(floor.y_at(0.5 * (p[0] + q[0])), 1.0)  # height of the floor below the image top at the edge

@@ -12,7 +12,7 @@ import numpy as np
 
 from .errors import ScaleNotFoundError
 
-__all__ = ["aruco_px_per_m", "resolve_scale"]
+__all__ = ["aruco_px_per_m", "resolve_scale", "check_scale_args", "hopper_rim_width_px"]
 
 
 def aruco_px_per_m(gray: np.ndarray, marker_size_m: float, dictionary: str = "DICT_4X4_50"):
@@ -32,8 +32,21 @@ def aruco_px_per_m(gray: np.ndarray, marker_size_m: float, dictionary: str = "DI
     return (float(np.mean(sides)) + 1.0) / marker_size_m
 
 
-def resolve_scale(gray, px_per_m=None, marker_size_m=None, dictionary="DICT_4X4_50", require=False):
-    """Returns ``(px_per_m or None, source)``; raises ScaleNotFoundError."""
+def check_scale_args(px_per_m=None, marker_size_m=None, object_width_m=None) -> None:
+    """Reject invalid scale parameters before any measurement work (one-line errors)."""
+    for name, v in (("--px-per-m", px_per_m), ("--marker-size-m", marker_size_m), ("--object-width-m", object_width_m)):
+        if v is not None and not (np.isfinite(v) and v > 0):
+            raise ScaleNotFoundError(f"invalid {name} value: {v}")
+
+
+def resolve_scale(gray, px_per_m=None, marker_size_m=None, dictionary="DICT_4X4_50", require=False,
+                  object_width_m=None, object_width_px=None):
+    """Returns ``(px_per_m or None, source)``; raises ScaleNotFoundError.
+
+    Precedence: ``px_per_m`` ("user"), then ``marker_size_m`` ("aruco"), then
+    ``object_width_m`` ("hopper_rim"): ``object_width_px`` is then a callable
+    returning the hopper rim's measured width in pixels (it raises
+    :class:`ScaleNotFoundError` when the rim cannot be found)."""
     if px_per_m is not None:
         if not (np.isfinite(px_per_m) and px_per_m > 0):
             raise ScaleNotFoundError(f"invalid --px-per-m value: {px_per_m}")
@@ -45,7 +58,178 @@ def resolve_scale(gray, px_per_m=None, marker_size_m=None, dictionary="DICT_4X4_
         if s is None:
             raise ScaleNotFoundError(f"scale not found: no ArUco marker ({dictionary}) detected in the frame")
         return s, "aruco"
+    if object_width_m is not None:
+        if not (np.isfinite(object_width_m) and object_width_m > 0):
+            raise ScaleNotFoundError(f"invalid --object-width-m value: {object_width_m}")
+        if object_width_px is None:
+            raise ScaleNotFoundError("scale not found (--object-width-m): no hopper measurement available")
+        return float(object_width_px()) / float(object_width_m), "hopper_rim"
     if require:
-        raise ScaleNotFoundError("scale required but none available: give --px-per-m or --marker-size-m")
+        raise ScaleNotFoundError("scale required but none available: give --px-per-m, --marker-size-m "
+                                 "or --object-width-m")
     return None, None
 
+
+
+# ----------------------------------------------------------------------------
+# scale from a known object width: the hopper's top rim
+# ----------------------------------------------------------------------------
+
+
+def _crossing(prof: np.ndarray, lo: float | None = None, n_plateau: int = 3):
+    """Sub-pixel position of the 50 % crossing between the outside level ``lo``
+    (default: the plateau at the start of the profile) and the inside plateau at
+    its end, in a 1-D profile rising from outside to inside; None if it does not rise."""
+    if lo is None:
+        lo = float(np.median(prof[:n_plateau]))
+    hi = float(np.median(prof[-n_plateau:]))
+    if hi - lo <= 0:
+        return None
+    lev = 0.5 * (lo + hi)
+    above = prof >= lev
+    if not above.any() or above[0]:
+        return None
+    j = int(np.argmax(above))
+    a, b = prof[j - 1], prof[j]
+    return (j - 1) + (lev - a) / (b - a) if b != a else j - 0.5
+
+
+def _huber_line(t, y, iters=6):
+    """Huber-weighted straight-line fit y = c0 + c1 t."""
+    w = np.ones(len(t))
+    coef = np.zeros(2)
+    for _ in range(iters):
+        A = np.c_[np.ones(len(t)), t] * w[:, None]
+        coef = np.linalg.lstsq(A, y * w, rcond=None)[0]
+        r = y - (coef[0] + coef[1] * t)
+        sc = max(1.4826 * np.median(np.abs(r)), 0.05)
+        z = np.abs(r) / (1.345 * sc)
+        w = np.sqrt(np.where(z <= 1, 1.0, 1.0 / np.maximum(z, 1e-9)))
+    return coef
+
+
+def hopper_rim_width_px(contrast_img: np.ndarray, floor, apex_u: float, apex_v: float) -> float:
+    """Width of the hopper's top rim in floor-frame pixels (see :func:`resolve_scale`).
+
+    ``contrast_img``: relative contrast of the frame against a background model in
+    which the hopper is *not* part of the background (the still-image illumination
+    model); ``floor``: the (perspective-corrected) floor frame; ``apex_u, apex_v``:
+    the pile's apex in that frame.  Raises :class:`ScaleNotFoundError`."""
+    what = "scale not found (--object-width-m)"
+    d = np.asarray(contrast_img, np.float32)
+    H, W = d.shape
+    # 0. upright resampling of the frame above the apex in the floor frame (1 unit = 1 px at the pile)
+    cu, cv = floor.to_floor_frame(np.array([0, W - 1, W - 1, 0.0]), np.array([0, 0, H - 1, H - 1.0]))
+    v_top = float(np.max(cv))
+    u_lo, u_hi = float(np.min(cu)), float(np.max(cu))
+    v0 = apex_v + 3.0
+    if v_top - v0 < 10:
+        raise ScaleNotFoundError(f"{what}: no room above the pile for a hopper")
+    UU, VV = np.meshgrid(np.arange(u_lo, u_hi, 1.0), np.arange(v_top, v0, -1.0))
+    X, Y = floor.from_floor_frame(UU, VV)
+    R = cv2.remap(d, X.astype(np.float32), Y.astype(np.float32), cv2.INTER_LINEAR,
+                  borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
+    valid = np.isfinite(R)
+    R = np.where(valid, R, 0.0).astype(np.float32)
+    nv, nu = R.shape
+    jc = int(round(apex_u - u_lo))
+    if not (3 <= jc < nu - 3):
+        raise ScaleNotFoundError(f"{what}: the pile's axis is at the frame border")
+    # 1. the hopper: the first run contrasting with the wall on the pile's axis, above the apex
+    axis = np.median(R[:, jc - 2 : jc + 3], axis=1)[::-1]  # from the apex upward
+    noise = 1.4826 * float(np.median(np.abs(np.diff(axis)))) + 1e-6
+    strong = np.abs(axis) > max(0.12, 8.0 * noise)
+    run = next((i for i in range(len(strong) - 5) if strong[i : i + 5].all()), None)
+    if run is None:
+        raise ScaleNotFoundError(f"{what}: no hopper found above the pile (nothing contrasts with the wall on its axis)")
+    seg = axis[run : run + 30]
+    pol = 1.0 if np.median(seg) > 0 else -1.0
+    R = pol * R
+    level = float(np.median(pol * seg[strong[run : run + 30]]))
+    # 2. its region: contrast above half its level; an opening (>= 7 px) cuts thin hanger rods, a
+    #    horizontal closing bridges inner highlights/seams, holes filled; the component on the axis
+    B = (R > 0.5 * level).astype(np.uint8)
+    ko = max(7, int(0.01 * max(nu, nv)) | 1)
+    B = cv2.morphologyEx(B, cv2.MORPH_OPEN, np.ones((ko, ko), np.uint8))
+    kw = 2 * max(2, int(round(0.02 * nu))) + 1
+    B = cv2.morphologyEx(B, cv2.MORPH_CLOSE, np.ones((1, kw), np.uint8))
+    ax_rows = np.flatnonzero(B[:, jc][::-1])
+    if len(ax_rows) == 0:
+        raise ScaleNotFoundError(f"{what}: no hopper found above the pile (its outline is too thin)")
+    n, lab = cv2.connectedComponents(B, connectivity=4)
+    comp = lab == lab[nv - 1 - ax_rows[0], jc]
+    ff = np.pad(comp.astype(np.uint8), 1)
+    inv = (1 - ff).astype(np.uint8)
+    cv2.floodFill(inv, None, (0, 0), 0)
+    comp = (ff | inv)[1:-1, 1:-1] > 0
+    rows = np.flatnonzero(comp.any(1))
+    top, bot = int(rows[0]), int(rows[-1])
+    cols = np.flatnonzero(comp.any(0))
+    if top <= 2 or not valid[top - 3, cols].all():
+        raise ScaleNotFoundError(f"{what}: the hopper's top rim is cut by the image border")
+    if cols[0] <= 1 or cols[-1] >= nu - 2 or cols[-1] - cols[0] > 0.9 * nu:
+        raise ScaleNotFoundError(f"{what}: the hopper is not separated from the frame border or the rig")
+    h_hop = bot - top + 1
+    if h_hop < 12:
+        raise ScaleNotFoundError(f"{what}: the hopper found above the pile is only {h_hop} px high")
+    q = 8
+    # 3. sub-pixel top edge: median, over the central half of the rim, of the vertical 50 %
+    #    crossings between the wall just above the rim (up to the next object) and the hopper
+    c0, c1 = np.flatnonzero(comp[min(top + 2, bot)])[[0, -1]]
+    ys = []
+    for j in range(c0 + (c1 - c0) // 4, c1 - (c1 - c0) // 4 + 1):
+        above = R[:top, j][::-1] < 0.5 * level
+        g = int(np.argmin(above)) if not above.all() else top  # free rows above the rim
+        if g < 3 or top + q >= nv:
+            continue
+        lo = float(np.median(R[top - g + 1 : top - 1, j])) if g >= 5 else 0.0
+        gq = min(g, q)
+        y = _crossing(R[top - gq : top + q + 1, j], lo=lo)
+        if y is not None:
+            ys.append(top - gq + y)
+    if len(ys) < 5:
+        raise ScaleNotFoundError(f"{what}: the hopper's top rim edge is not visible")
+    y_rim = float(np.median(ys))
+    # 4. the side walls, row by row 10-45 % of the hopper's height below the rim: scanning
+    #    outward from the axis, the first falling edge (drop >= 0.3 level over 4 px) beyond
+    #    which the contrast stays below the hopper's for G px (inner highlights and seams
+    #    are narrower) -- found on the local contrast, so a shadow across the hopper and
+    #    the wall does not move it; its sub-pixel 50 % crossing between the local plateaus.
+    #    Straight-line fits of both walls, extrapolated to the rim.
+    G = max(12, int(0.04 * nu))
+    walls = []
+    for side in (-1, 1):
+        pts = []
+        for i in range(top + max(3, int(0.10 * h_hop)), top + max(8, int(0.45 * h_hop)) + 1):
+            prof = R[i, jc::-1] if side < 0 else R[i, jc:]
+            ok = valid[i, jc::-1] if side < 0 else valid[i, jc:]
+            m = len(prof)
+            drop = np.full(m, -np.inf)
+            drop[2 : m - 2] = prof[: m - 4] - prof[4:]
+            edge = None
+            for k in np.flatnonzero(drop > 0.3 * level):
+                if k < 6 or k + 6 + G > m or not ok[k - 6 : k + 6 + G].all():
+                    continue
+                if drop[k] < max(drop[k - 1], drop[k + 1]):
+                    continue  # not the steepest point of this edge
+                inside = float(np.median(prof[k - 6 : k - 2]))
+                if prof[k + 3 : k + 3 + G].max() < inside - 0.3 * level:
+                    edge = k
+                    break
+            if edge is None:
+                continue
+            k = edge
+            x = _crossing(prof[k + 6 : k - 7 : -1])  # from outside (k+6) to inside (k-6)
+            if x is None:
+                continue
+            off = (k + 6) - x  # distance from the axis, px
+            pts.append((i, jc + side * off))
+        if len(pts) < 5:
+            raise ScaleNotFoundError(f"{what}: the hopper's {'left' if side < 0 else 'right'} wall is not visible")
+        p = np.array(pts, float)
+        c = _huber_line(p[:, 0], p[:, 1])
+        walls.append(c[0] + c[1] * y_rim)
+    width = float(walls[1] - walls[0])
+    if not width > 10:
+        raise ScaleNotFoundError(f"{what}: the hopper's rim measured {width:.1f} px wide")
+    return width

@@ -162,7 +162,7 @@ def _truth(scene: Scene) -> dict:
     aR = np.radians(scene.angle_right_deg)
     x = np.linspace(0, scene.width, 8 * scene.width)
     h = pile_profile(scene, x)
-    return {
+    out = {
         "repose_angle_left_deg": scene.angle_left_deg,
         "repose_angle_right_deg": scene.angle_right_deg,
         "repose_angle_deg": 0.5 * (scene.angle_left_deg + scene.angle_right_deg),
@@ -171,6 +171,11 @@ def _truth(scene: Scene) -> dict:
         "pile_base_width_px": float(hp / np.tan(aL) + hp / np.tan(aR)),
         "px_per_m": scene.px_per_m,
     }
+    if scene.hopper:
+        hp = _hopper_poly(scene)
+        out["hopper_rim_width_px"] = float(hp[1, 0] - hp[0, 0])
+        out["hopper_rim_width_m"] = float(hp[1, 0] - hp[0, 0]) / scene.px_per_m
+    return out
 
 
 def _hopper_poly(scene: Scene) -> np.ndarray:
@@ -216,6 +221,29 @@ def _fill(img: np.ndarray, pts: np.ndarray, color) -> None:
     """Anti-aliased polygon fill with 1/16 px vertex precision."""
     p = np.round(np.asarray(pts) * 16).astype(np.int32).reshape(-1, 1, 2)
     cv2.fillPoly(img, [p], color, lineType=cv2.LINE_AA, shift=4)
+
+
+def _fill_exact(img: np.ndarray, pts: np.ndarray, color, ss: int = 8) -> None:
+    """Polygon fill with area coverage (8x8 supersampling; pixel (i, j) covers
+    [j-0.5, j+0.5] x [i-0.5, i+0.5]), so the drawn object has exactly its nominal
+    size -- unlike ``_fill`` (OpenCV's anti-aliased fill extends each edge by
+    about 0.9 px).  Used for the hopper, whose rim width is a scale reference."""
+    pts = np.asarray(pts, float)
+    H, W = img.shape[:2]
+    x0, y0 = max(int(np.floor(pts[:, 0].min())) - 1, 0), max(int(np.floor(pts[:, 1].min())) - 1, 0)
+    x1, y1 = min(int(np.ceil(pts[:, 0].max())) + 2, W), min(int(np.ceil(pts[:, 1].max())) + 2, H)
+    if x1 <= x0 or y1 <= y0:
+        return
+    big = np.zeros(((y1 - y0) * ss, (x1 - x0) * ss), np.uint8)
+    q = ((pts - [x0, y0] + 0.5) * ss - 0.5) * 16
+    cv2.fillPoly(big, [np.round(q).astype(np.int32).reshape(-1, 1, 2)], 255, lineType=cv2.LINE_8, shift=4)
+    a = big.reshape(y1 - y0, ss, x1 - x0, ss).mean((1, 3)).astype(np.float32) / 255.0
+    sub = img[y0:y1, x0:x1]
+    col = np.asarray(color, np.float32)
+    if sub.ndim == 3:
+        sub[:] = sub * (1 - a[..., None]) + col * a[..., None]
+    else:
+        sub[:] = sub * (1 - a) + col * a
 
 
 class _Renderer:
@@ -310,7 +338,7 @@ class _Renderer:
         img = self.bg.copy()
         if sc.hopper:
             hp = self.hopper
-            _fill(img, hp, self.tones["hopper"])
+            _fill_exact(img, hp, self.tones["hopper"])
             if hopper_fill > 0:
                 # material inside, below a level that drops as it empties
                 inner = hp.copy()

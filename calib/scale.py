@@ -142,22 +142,44 @@ def hopper_rim_width_px(contrast_img: np.ndarray, floor, apex_u: float, apex_v: 
     run = next((i for i in range(len(strong) - 5) if strong[i : i + 5].all()), None)
     if run is None:
         raise ScaleNotFoundError(f"{what}: no hopper found above the pile (nothing contrasts with the wall on its axis)")
-    seg = axis[run : run + 30]
+    seg = axis[run : run + 40]
     pol = 1.0 if np.median(seg) > 0 else -1.0
     R = pol * R
-    level = float(np.median(pol * seg[strong[run : run + 30]]))
+    level = float(np.percentile(pol * seg, 90))  # the hopper's plateau (inner highlights are weaker)
     # 2. its region: contrast above half its level; an opening (>= 7 px) cuts thin hanger rods, a
-    #    horizontal closing bridges inner highlights/seams, holes filled; the component on the axis
+    #    horizontal closing bridges inner highlights/seams
     B = (R > 0.5 * level).astype(np.uint8)
     ko = max(7, int(0.01 * max(nu, nv)) | 1)
     B = cv2.morphologyEx(B, cv2.MORPH_OPEN, np.ones((ko, ko), np.uint8))
     kw = 2 * max(2, int(round(0.02 * nu))) + 1
     B = cv2.morphologyEx(B, cv2.MORPH_CLOSE, np.ones((1, kw), np.uint8))
-    ax_rows = np.flatnonzero(B[:, jc][::-1])
+    # re-centre on the hopper's own axis (the apex may sit a little off it): the middle of its
+    # extent in a row just above the outlet
+    i_row = nv - 1 - min(run + ko + 2, nv - 1)
+    js = np.flatnonzero(B[i_row])
+    near = js[np.abs(js - jc) <= max(ko, 0.05 * nu)] if len(js) else js
+    if len(near) == 0:
+        raise ScaleNotFoundError(f"{what}: no hopper found above the pile (its outline is too thin)")
+    j0 = int(near[0])
+    while j0 - 1 in js:  # contiguous extent through the nearest pixel
+        j0 -= 1
+    j1 = int(near[-1])
+    while j1 + 1 in js:
+        j1 += 1
+    jh = (j0 + j1) // 2
+    axis = np.median(R[:, max(jh - 2, 0) : jh + 3], axis=1)[::-1]
+    # the rim is the first drop below 0.6 of the level going up the hopper's axis: cut there,
+    # so a rig cross-bar a few pixels above the rim cannot join the hopper's region
+    k0 = run + int(np.argmax(axis[run:] >= 0.8 * level))
+    above_rim = np.flatnonzero(axis[k0:] < 0.6 * level)
+    if len(above_rim):
+        B[: nv - 1 - (k0 + int(above_rim[0])) + 1] = 0
+    ax_rows = np.flatnonzero(B[:, jh][::-1])
     if len(ax_rows) == 0:
         raise ScaleNotFoundError(f"{what}: no hopper found above the pile (its outline is too thin)")
+    jc = jh
     n, lab = cv2.connectedComponents(B, connectivity=4)
-    comp = lab == lab[nv - 1 - ax_rows[0], jc]
+    comp = lab == lab[nv - 1 - ax_rows[0], jh]
     ff = np.pad(comp.astype(np.uint8), 1)
     inv = (1 - ff).astype(np.uint8)
     cv2.floodFill(inv, None, (0, 0), 0)
@@ -178,19 +200,23 @@ def hopper_rim_width_px(contrast_img: np.ndarray, floor, apex_u: float, apex_v: 
     c0, c1 = np.flatnonzero(comp[min(top + 2, bot)])[[0, -1]]
     ys = []
     for j in range(c0 + (c1 - c0) // 4, c1 - (c1 - c0) // 4 + 1):
-        above = R[:top, j][::-1] < 0.5 * level
-        g = int(np.argmin(above)) if not above.all() else top  # free rows above the rim
-        if g < 3 or top + q >= nv:
+        # rows above the rim down its edge onto the wall, up to the next object (or q rows)
+        g = 0
+        while g < min(q, top) and abs(R[top - g - 1, j]) < 0.75 * level and \
+                (g == 0 or R[top - g - 1, j] <= R[top - g, j] + 0.05 * level):
+            g += 1
+        if g < 1 or top + q >= nv:
             continue
-        lo = float(np.median(R[top - g + 1 : top - 1, j])) if g >= 5 else 0.0
-        gq = min(g, q)
-        y = _crossing(R[top - gq : top + q + 1, j], lo=lo)
+        wall = R[top - g + 1 : top - 1, j]
+        wall = wall[np.abs(wall) < 0.3 * level]
+        lo = float(np.median(wall)) if len(wall) >= 2 else 0.0  # the wall's contrast is ~0 by construction
+        y = _crossing(R[top - g : top + q + 1, j], lo=lo)
         if y is not None:
-            ys.append(top - gq + y)
+            ys.append(top - g + y)
     if len(ys) < 5:
         raise ScaleNotFoundError(f"{what}: the hopper's top rim edge is not visible")
     y_rim = float(np.median(ys))
-    # 4. the side walls, row by row 10-45 % of the hopper's height below the rim: scanning
+    # 4. the side walls, row by row 10-40 % of the hopper's height below the rim: scanning
     #    outward from the axis, the first falling edge (drop >= 0.3 level over 4 px) beyond
     #    which the contrast stays below the hopper's for G px (inner highlights and seams
     #    are narrower) -- found on the local contrast, so a shadow across the hopper and
@@ -200,7 +226,7 @@ def hopper_rim_width_px(contrast_img: np.ndarray, floor, apex_u: float, apex_v: 
     walls = []
     for side in (-1, 1):
         pts = []
-        for i in range(top + max(3, int(0.10 * h_hop)), top + max(8, int(0.45 * h_hop)) + 1):
+        for i in range(top + max(3, int(0.10 * h_hop)), top + max(8, int(0.40 * h_hop)) + 1):
             prof = R[i, jc::-1] if side < 0 else R[i, jc:]
             ok = valid[i, jc::-1] if side < 0 else valid[i, jc:]
             m = len(prof)
@@ -219,10 +245,12 @@ def hopper_rim_width_px(contrast_img: np.ndarray, floor, apex_u: float, apex_v: 
             if edge is None:
                 continue
             k = edge
-            x = _crossing(prof[k + 6 : k - 7 : -1])  # from outside (k+6) to inside (k-6)
+            # from outside (k+5) to inside (k-5); plateaus 4-5 px from the steepest point
+            # (the edge's blur is ~1 px; an inner highlight may start a few px further in)
+            x = _crossing(prof[k + 5 : k - 6 : -1], n_plateau=2)
             if x is None:
                 continue
-            off = (k + 6) - x  # distance from the axis, px
+            off = (k + 5) - x  # distance from the axis, px
             pts.append((i, jc + side * off))
         if len(pts) < 5:
             raise ScaleNotFoundError(f"{what}: the hopper's {'left' if side < 0 else 'right'} wall is not visible")

@@ -135,13 +135,28 @@ def hopper_rim_width_px(contrast_img: np.ndarray, floor, apex_u: float, apex_v: 
     jc = int(round(apex_u - u_lo))
     if not (3 <= jc < nu - 3):
         raise ScaleNotFoundError(f"{what}: the pile's axis is at the frame border")
-    # 1. the hopper: the first run contrasting with the wall on the pile's axis, above the apex
-    axis = np.median(R[:, jc - 2 : jc + 3], axis=1)[::-1]  # from the apex upward
-    noise = 1.4826 * float(np.median(np.abs(np.diff(axis)))) + 1e-6
-    strong = np.abs(axis) > max(0.12, 8.0 * noise)
-    run = next((i for i in range(len(strong) - 5) if strong[i : i + 5].all()), None)
+    # 1. the hopper: above the apex, the first sharp-edged run contrasting with the wall (a soft
+    #    shadow edge does not qualify), on the apex column or, if none there (asymmetric pile,
+    #    apex off the outlet), on the nearest column that has one
+    def first_run(j):
+        ax = np.median(R[:, max(j - 2, 0) : j + 3], axis=1)[::-1]  # from the apex upward
+        noise = 1.4826 * float(np.median(np.abs(np.diff(ax)))) + 1e-6
+        strong = np.abs(ax) > max(0.12, 8.0 * noise)
+        for i in range(4, len(strong) - 5):
+            if strong[i : i + 5].all() and not strong[i - 1]:
+                if abs(ax[i + 2] - ax[i - 3]) >= 0.6 * abs(ax[i + 2]):  # risen within ~5 px: a sharp edge
+                    return i, ax
+        return None, ax
+
+    run = None
+    for dj in sorted(range(-int(0.25 * nu), int(0.25 * nu) + 1, 4), key=abs):
+        if 3 <= jc + dj < nu - 3:
+            run, axis = first_run(jc + dj)
+            if run is not None:
+                jc += dj
+                break
     if run is None:
-        raise ScaleNotFoundError(f"{what}: no hopper found above the pile (nothing contrasts with the wall on its axis)")
+        raise ScaleNotFoundError(f"{what}: no hopper found above the pile (nothing with a sharp outline above it)")
     seg = axis[run : run + 40]
     pol = 1.0 if np.median(seg) > 0 else -1.0
     R = pol * R
@@ -258,6 +273,8 @@ def hopper_rim_width_px(contrast_img: np.ndarray, floor, apex_u: float, apex_v: 
         c = _huber_line(p[:, 0], p[:, 1])
         walls.append(c[0] + c[1] * y_rim)
     width = float(walls[1] - walls[0])
-    if not width > 10:
-        raise ScaleNotFoundError(f"{what}: the hopper's rim measured {width:.1f} px wide")
+    bottom = np.flatnonzero(comp[bot])
+    if not (width > 10 and walls[0] < jh < walls[1] and width > bottom[-1] - bottom[0] + 1):
+        raise ScaleNotFoundError(f"{what}: no consistent hopper rim found above the pile "
+                                 f"(rim {width:.1f} px, not wider than its outlet or off its axis)")
     return width

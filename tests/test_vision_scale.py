@@ -33,6 +33,15 @@ def test_rim_scale_within_2_percent(name):
     assert abs(r.pile_height_m / h_true_m - 1) < 0.05
 
 
+def test_rim_scale_apex_off_the_outlet_with_shadow():
+    """Asymmetric pile: the apex is ~60 px beside the outlet and a soft shadow band
+    crosses the pile's axis; the soft shadow must not be taken for the hopper."""
+    sc = Scene(angle_left_deg=20, angle_right_deg=35, rig=True, material="dark", seed=100)
+    img, t = render_still(sc, Degradations.realistic(portrait=True, perspective=0.02))
+    r = measure_image(img, object_width_m=t["hopper_rim_width_m"])
+    assert abs(r.px_per_m / t["px_per_m"] - 1) < 0.02
+
+
 def test_rim_scale_follows_the_scene():
     """Two scenes of different physical size: the measured scale follows (no fixed value)."""
     out = []

@@ -1,7 +1,9 @@
 """Layered bin fill: surface height, containment, resume, bed files (small test scale).
 
 The test card keeps the seed card's contact law but uses larger radii (fine 2-3 mm, coarse 3-4
-mm) so the time step is ~2.8x the seed card's and a 12 x 5 cm bin needs only 1,300 particles.
+mm) so the time step is ~2.8x the seed card's and a 12 x 5 cm bin needs only 1,300 particles,
+and no rolling resistance, so the packing fraction PHI below (poured frictional spheres) applies
+(rolling resistance 0.3, the default card's, packs looser: about 0.44 in this bin).
 """
 from __future__ import annotations
 
@@ -24,6 +26,8 @@ def _card():
     d = copy.deepcopy(load_card(None).data)
     d["classes"][0]["radius"] = {"kind": "uniform", "r_min_m": 0.002, "r_max_m": 0.003}
     d["classes"][1]["radius"] = {"kind": "uniform", "r_min_m": 0.003, "r_max_m": 0.004}
+    for section in ("contact", "wall"):
+        d[section]["rolling_friction"] = 0.0
     return card_from_dict(d)
 
 

@@ -1,8 +1,39 @@
-"""Metric scale: explicit ``px_per_m``, or an ArUco marker of known side.
+"""Metric scale: explicit ``px_per_m``, an ArUco marker of known side, or the
+known outer width of the hopper's top rim (``--object-width-m``).
 
 The angle of repose needs no scale; heights and widths in metres do.
 A marker is searched for only when its side length is given (a marker of
 unknown size gives no scale; no default size is assumed).
+
+Hopper rim (:func:`hopper_rim_width_px`)
+----------------------------------------
+The object is the hopper hanging above the pile, and its width is the
+distance, at the height of its top edge, between the straight lines of its two
+outer side walls (a conical or a cylindrical hopper; for a round rim seen from
+slightly above this is its diameter, at the depth of the pile's axis).  Found
+and measured in the perspective-corrected floor frame (so the rim, near the
+top of the frame, and the pile are on one scale), resampled upright at one
+unit per image pixel at the pile:
+
+1. above the apex, the first object with a sharp outline contrasting with the
+   wall (the contrast against the still-image illumination model, in which
+   the hopper is not background), on the apex column or on the nearest
+   column that has one (apex beside the outlet); a soft shadow edge does not
+   qualify;
+2. its region: contrast beyond half its level, an opening (cuts hanger rods),
+   a horizontal closing (bridges highlights and seams), cut above the first
+   drop below 0.6 of the level going up the hopper's axis (a cross-bar a few
+   pixels above the rim), holes filled;
+3. the top edge: median of the sub-pixel 50 % crossings (wall level to the
+   hopper's level) over the central half of the rim;
+4. the side walls: in the rows 10-40 % of the hopper's height below the rim,
+   the first falling edge outward from the axis beyond which the contrast
+   stays low for ``max(12 px, 4 % of the width)`` (inner highlights are
+   narrower), its sub-pixel 50 % crossing between local plateaus; a Huber
+   straight-line fit of each wall, evaluated at the top edge;
+5. checks: the rim must be wider than the hopper's bottom and contain its axis.
+
+Each failure is a :class:`ScaleNotFoundError` naming ``--object-width-m``.
 """
 
 from __future__ import annotations

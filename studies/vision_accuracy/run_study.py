@@ -70,19 +70,24 @@ def flow_study():
                 t = write_video(p, Scene(width=480, height=270, angle_left_deg=25 + i % 20, angle_right_deg=30,
                                          rig=True, material="dark" if i % 2 else "light", seed=i),
                                 deg, fps=fps, n_frames=n, onset_frame=on, end_frame=end)
+                sfail = ""
                 try:
-                    r = measure_video(p, object_width_m=t["hopper_rim_width_m"])
+                    try:
+                        r = measure_video(p, object_width_m=t["hopper_rim_width_m"])
+                    except ScaleNotFoundError as e:  # the angle and the timing do not need the scale
+                        sfail = str(e)
+                        r = measure_video(p)
                     eo = round(r.flow_onset_s * fps) - on
                     ee = round(r.flow_end_s * fps) - end
                     ea = r.repose_angle_deg - t["repose_angle_deg"]
-                    es = 100 * (r.px_per_m / t["px_per_m"] - 1)
+                    es = 100 * (r.px_per_m / t["px_per_m"] - 1) if r.px_per_m else np.nan
                     fail = ""
                 except MeasurementError as e:
                     eo = ee = ea = es = np.nan
                     fail = str(e)
                 os.remove(p)
                 rows.append(dict(fps=fps, codec=ext, condition=dname, onset_err_frames=eo, end_err_frames=ee,
-                                 mean_angle_err_deg=ea, rim_scale_err_pct=es, failure=fail))
+                                 mean_angle_err_deg=ea, rim_scale_err_pct=es, failure=fail, scale_failure=sfail))
     df = pd.DataFrame(rows)
     atomic_write_bytes(os.path.join(HERE, "flow.csv"), df.to_csv(index=False, float_format="%.4f").encode())
     print(df.to_string())

@@ -10,8 +10,10 @@ Public entry points
 
 Pipeline (details in each module and in ``studies/vision_accuracy/README.md``):
 floor line (:mod:`calib.floor`) -> background model + relative-contrast
-segmentation (:mod:`calib.segment`) -> upper contour in the floor frame and
-robust flank fits (:mod:`calib.flanks`) -> scale (:mod:`calib.scale`); for
+segmentation (:mod:`calib.segment`) -> perspective correction from vertical
+and horizontal reference edges (:mod:`calib.perspective`) -> upper contour in
+the corrected floor frame and robust flank fits (:mod:`calib.flanks`) -> scale
+(:mod:`calib.scale`: user, ArUco marker or the hopper's top rim); for
 videos, flow events and discharge curve (:mod:`calib.flow`) and the final
 angle on the temporal mean of all frames after the flow stopped, with the
 scatter of individual post-flow frames added to the uncertainty.

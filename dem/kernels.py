@@ -1,9 +1,10 @@
 """The compiled time-step loop: pair forces, per-particle gather with walls, velocity Verlet.
 
 Determinism: the pair kernel visits the half list per particle i and sums i's own side of its
-pairs (plus gravity) straight into ``force[i]``/``torque[i]``; it writes the reaction on j into
-the pair's own slot of ``pair_out``. The gather then adds, per particle, the reactions of the
-pairs where it is j (by pair index) and its wall contacts (candidate order). No floating-point
+pairs (plus gravity) straight into ``force[i]``/``torque[i]``; it writes the reaction data for j
+into the pair's own row ``jslot[p]`` of ``pair_out`` (rows ordered by j, so each particle's
+reactions are contiguous; a pair that stops touching zeroes its row once). The gather then adds,
+per particle, its reaction rows in order and its wall contacts (candidate order). No floating-point
 sum depends on how the threads split the work, so results are bitwise identical for any thread
 count.
 
@@ -24,20 +25,21 @@ STATUS_DONE = 0
 STATUS_REBUILD = 1
 STATUS_NONFINITE = 2
 
-#: pair_out columns: force on i (0:3; j receives minus this), torque on j (3:6)
+#: pair_out rows: one per pair, ordered by j (``jslot``); columns: force on i (0:3; j receives
+#: minus this), torque on j (3:6)
 PAIR_OUT_COLS = 6
 #: cand_out columns: force on the wall (0:3), torque on the wall's tool about its reference (3:6)
 
 
 @njit(cache=True, parallel=True)
 def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_state, bond_ref,
-                table, dt, out, active, gravity, force, torque):
+                table, dt, out, jslot, active, gravity, force, torque):
     """Gravity plus i's side of every listed pair into ``force[i]``/``torque[i]``; the reaction
-    data for j into ``out[p]``. Returns the number of bonds that broke in this call.
+    data for j into ``out[jslot[p]]``. Returns the number of bonds that broke in this call.
 
     Pairs are visited per particle i (CSR ``pair_start``), so i's data is loaded once.
-    ``active[p]`` = 1 when the pair interacts this step (its ``out`` row is valid); pairs that are
-    apart skip all writes except the one that clears their history when they separate."""
+    ``active[p]`` = 1 when the pair interacted at the last step; pairs that are apart skip all
+    writes except, when they separate, the ones that clear their history and zero their row."""
     n = pos.shape[0]
     has_bonds = bond_state.shape[0] > 0
     nbroken = 0
@@ -62,15 +64,18 @@ def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_st
             intact = has_bonds and bond_state[p] == 1
             if d2 >= rsum * rsum and not intact:
                 if active[p] != 0:
+                    q = jslot[p]
                     for k in range(6):
                         hist[p, k] = 0.0
+                        out[q, k] = 0.0
                     active[p] = 0
                 continue
             active[p] = 1
             d = math.sqrt(d2)
-            nx = dx / d
-            ny = dy / d
-            nz = dz / d
+            inv_d = 1.0 / d
+            nx = dx * inv_d
+            ny = dy * inv_d
+            nz = dz * inv_d
             delta = rsum - d
             li = ri - 0.5 * delta
             lj = rad[j] - 0.5 * delta
@@ -107,12 +112,13 @@ def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_st
             tx += tix + mrx
             ty += tiy + mry
             tz += tiz + mrz
-            out[p, 0] = cfx
-            out[p, 1] = cfy
-            out[p, 2] = cfz
-            out[p, 3] = ratio * tix - mrx
-            out[p, 4] = ratio * tiy - mry
-            out[p, 5] = ratio * tiz - mrz
+            q = jslot[p]
+            out[q, 0] = cfx
+            out[q, 1] = cfy
+            out[q, 2] = cfz
+            out[q, 3] = ratio * tix - mrx
+            out[q, 4] = ratio * tiy - mry
+            out[q, 5] = ratio * tiz - mrz
         force[i, 0] = fx
         force[i, 1] = fy
         force[i, 2] = fz
@@ -147,8 +153,8 @@ def _mesh_duplicate(i, c, cand_start, cand_prim, ptypes, world, prim_group, prim
 
 
 @njit(cache=True, parallel=True)
-def gather_forces(pos, vel, omg, rad, mass, mat, force, torque, local_damping, jstart, jlist,
-                  pair_out, pair_active, cand_start, cand_prim, cand_hist, cand_out, ptypes, world, prim_mat,
+def gather_forces(pos, vel, omg, rad, mass, mat, force, torque, local_damping, jstart,
+                  pair_out, cand_start, cand_prim, cand_hist, cand_out, ptypes, world, prim_mat,
                   prim_owner, prim_group, prim_active, tool_x, tool_v, tool_w, table, dt,
                   inv_mass, inv_inertia):
     """Total force and torque on every particle: ``force``/``torque`` hold gravity and i's side
@@ -166,15 +172,12 @@ def gather_forces(pos, vel, omg, rad, mass, mat, force, torque, local_damping, j
         ty = torque[i, 1]
         tz = torque[i, 2]
         for q in range(jstart[i], jstart[i + 1]):
-            p = jlist[q]
-            if pair_active[p] == 0:
-                continue
-            fx -= pair_out[p, 0]
-            fy -= pair_out[p, 1]
-            fz -= pair_out[p, 2]
-            tx += pair_out[p, 3]
-            ty += pair_out[p, 4]
-            tz += pair_out[p, 5]
+            fx -= pair_out[q, 0]
+            fy -= pair_out[q, 1]
+            fz -= pair_out[q, 2]
+            tx += pair_out[q, 3]
+            ty += pair_out[q, 4]
+            tz += pair_out[q, 5]
         for c in range(cand_start[i], cand_start[i + 1]):
             k = cand_prim[c]
             for a in range(6):
@@ -325,16 +328,16 @@ def accumulate_tool_loads(tool_cands, cand_prim, prim_owner, cand_out, last, tot
 def prime_forces(state, pairs, cands, prims, tools, table, params, counters):
     """Forces and torques at the current positions without a step (dt = 0: no history change)."""
     pos, vel, omg, force, torque, rad, mass, inv_mass, inv_inertia, mat, pos_ref, disp2 = state
-    pair_start, pair_i, pair_j, jstart, jlist, hist, bond_state, bond_ref, pair_out, active = pairs
+    pair_start, pair_i, pair_j, jstart, jslot, hist, bond_state, bond_ref, pair_out, active = pairs
     cand_start, cand_prim, cand_hist, cand_out, tool_cands = cands
     ptypes, body, world, prim_mat, prim_owner, prim_group, prim_active = prims
     tool_R, tool_x, tool_v, tool_w, tool_disp, tool_last, tool_total = tools
     update_tool_primitives(ptypes, body, world, prim_owner, tool_R[0], tool_x[0])
     counters[0] += pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist,
-                               bond_state, bond_ref, table, 0.0, pair_out, active, params[0:3],
-                               force, torque)
-    gather_forces(pos, vel, omg, rad, mass, mat, force, torque, params[3], jstart, jlist, pair_out,
-                  active, cand_start, cand_prim, cand_hist, cand_out, ptypes, world, prim_mat,
+                               bond_state, bond_ref, table, 0.0, pair_out, jslot, active,
+                               params[0:3], force, torque)
+    gather_forces(pos, vel, omg, rad, mass, mat, force, torque, params[3], jstart, pair_out,
+                  cand_start, cand_prim, cand_hist, cand_out, ptypes, world, prim_mat,
                   prim_owner, prim_group, prim_active, tool_x[0], tool_v[0], tool_w[0], table, 0.0,
                   inv_mass, inv_inertia)
 
@@ -348,7 +351,7 @@ def advance(nsteps, resume_after_rebuild, dt, state, pairs, cands, prims, tools,
     already drifted; rebuild, then call again with ``resume_after_rebuild=True``.
     """
     pos, vel, omg, force, torque, rad, mass, inv_mass, inv_inertia, mat, pos_ref, disp2 = state
-    pair_start, pair_i, pair_j, jstart, jlist, hist, bond_state, bond_ref, pair_out, active = pairs
+    pair_start, pair_i, pair_j, jstart, jslot, hist, bond_state, bond_ref, pair_out, active = pairs
     cand_start, cand_prim, cand_hist, cand_out, tool_cands = cands
     ptypes, body, world, prim_mat, prim_owner, prim_group, prim_active = prims
     tool_R, tool_x, tool_v, tool_w, tool_disp, tool_last, tool_total = tools
@@ -368,10 +371,10 @@ def advance(nsteps, resume_after_rebuild, dt, state, pairs, cands, prims, tools,
                 return s, STATUS_REBUILD, -1
         update_tool_primitives(ptypes, body, world, prim_owner, tool_R[s], tool_x[s])
         counters[0] += pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist,
-                                   bond_state, bond_ref, table, dt, pair_out, active, gravity,
-                                   force, torque)
-        gather_forces(pos, vel, omg, rad, mass, mat, force, torque, local_damping, jstart, jlist,
-                      pair_out, active, cand_start, cand_prim, cand_hist, cand_out, ptypes, world,
+                                   bond_state, bond_ref, table, dt, pair_out, jslot, active,
+                                   gravity, force, torque)
+        gather_forces(pos, vel, omg, rad, mass, mat, force, torque, local_damping, jstart,
+                      pair_out, cand_start, cand_prim, cand_hist, cand_out, ptypes, world,
                       prim_mat, prim_owner, prim_group, prim_active, tool_x[s], tool_v[s],
                       tool_w[s], table, dt, inv_mass, inv_inertia)
         if tool_cands.shape[0] > 0 or tool_last.shape[0] > 0:

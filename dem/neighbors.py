@@ -73,8 +73,13 @@ def _cell_coords(c, dims):
 
 
 @njit(cache=True, parallel=True)
-def half_pair_list(pos, rad, skin, cell_of, cell_start, order, dims):
-    """Pairs i < j with |x_i - x_j| < r_i + r_j + skin. Returns (start (n+1), pair_j)."""
+def half_pair_list(pos, rad, skin, cell_of, cell_start, dims):
+    """Pairs i < j with |x_i - x_j| < r_i + r_j + skin. Returns (start (n+1), pair_j).
+
+    The particles must be sorted by cell (cell c holds indices ``cell_start[c]`` to
+    ``cell_start[c + 1] - 1``, as after :func:`bin_particles` and a permutation by its order).
+    Then every partner j > i lies in i's own cell or in one of the 13 neighbour cells of higher
+    index (the half stencil), visited in increasing cell index, so each row comes out sorted."""
     n = pos.shape[0]
     counts = np.zeros(n + 1, dtype=np.int64)
     for sweep in range(2):
@@ -88,62 +93,57 @@ def half_pair_list(pos, rad, skin, cell_of, cell_start, order, dims):
             cx, cy, cz = _cell_coords(cell_of[i], dims)
             write = counts[i] if sweep == 1 else 0
             found = 0
-            for dz in range(-1, 2):
+            xi = pos[i, 0]
+            yi = pos[i, 1]
+            zi = pos[i, 2]
+            reach = rad[i] + skin
+            for dz in range(0, 2):
                 z = cz + dz
-                if z < 0 or z >= dims[2]:
+                if z >= dims[2]:
                     continue
-                for dy in range(-1, 2):
+                for dy in range(-1 if dz == 1 else 0, 2):
                     y = cy + dy
                     if y < 0 or y >= dims[1]:
                         continue
-                    for dx in range(-1, 2):
+                    for dx in range(-1 if (dz == 1 or dy == 1) else 0, 2):
                         x = cx + dx
                         if x < 0 or x >= dims[0]:
                             continue
                         c = x + dims[0] * (y + dims[1] * z)
-                        for q in range(cell_start[c], cell_start[c + 1]):
-                            j = order[q]
-                            if j <= i:
-                                continue
-                            ddx = pos[i, 0] - pos[j, 0]
-                            ddy = pos[i, 1] - pos[j, 1]
-                            ddz = pos[i, 2] - pos[j, 2]
-                            cut = rad[i] + rad[j] + skin
+                        first = cell_start[c]
+                        if first <= i:
+                            first = i + 1  # own cell: only the particles after i
+                        for j in range(first, cell_start[c + 1]):
+                            ddx = xi - pos[j, 0]
+                            ddy = yi - pos[j, 1]
+                            ddz = zi - pos[j, 2]
+                            cut = reach + rad[j]
                             if ddx * ddx + ddy * ddy + ddz * ddz < cut * cut:
                                 if sweep == 1:
                                     pair_j[write + found] = j
                                 found += 1
             if sweep == 0:
                 counts[i + 1] = found
-            else:
-                # insertion sort of this particle's partners so keys are globally sorted
-                a = counts[i]
-                b = counts[i + 1]
-                for u in range(a + 1, b):
-                    v = pair_j[u]
-                    w = u - 1
-                    while w >= a and pair_j[w] > v:
-                        pair_j[w + 1] = pair_j[w]
-                        w -= 1
-                    pair_j[w + 1] = v
     return counts, pair_j
 
 
 @njit(cache=True)
 def transpose_pairs(n, pair_j):
-    """CSR of pair indices by their j particle, in increasing pair order (deterministic gather)."""
+    """CSR of the pairs by their j particle: ``jstart`` (n+1) and, per pair, its slot
+    ``jslot[p]`` in that order (pairs of one j in increasing pair order: a deterministic gather
+    that reads the slots of particle j contiguously)."""
     counts = np.zeros(n + 1, dtype=np.int64)
     for p in range(pair_j.shape[0]):
         counts[pair_j[p] + 1] += 1
     for i in range(n):
         counts[i + 1] += counts[i]
     fill = counts[:-1].copy()
-    jlist = np.empty(pair_j.shape[0], dtype=np.int32)
+    jslot = np.empty(pair_j.shape[0], dtype=np.int32)
     for p in range(pair_j.shape[0]):
         j = pair_j[p]
-        jlist[fill[j]] = p
+        jslot[p] = fill[j]
         fill[j] += 1
-    return counts, jlist
+    return counts, jslot
 
 
 @njit(cache=True)

@@ -256,10 +256,12 @@ class Simulation:
     def _check_initial_overlaps(self) -> None:
         grid = CellGrid(self.domain_lo, self.domain_hi, 2.0 * self.rad.max())
         cell_of, cell_start, order = bin_particles(self.pos, self.domain_lo, grid.cell_size, grid.dims)
-        start, pj = half_pair_list(self.pos, self.rad, 0.0, cell_of, cell_start, order, grid.dims)
+        start, pj = half_pair_list(self.pos[order], self.rad[order], 0.0, cell_of[order],
+                                   cell_start, grid.dims)
         if pj.size == 0:
             return
-        pi = np.repeat(np.arange(self.n_particles), np.diff(start))
+        pi = order[np.repeat(np.arange(self.n_particles), np.diff(start))]
+        pj = order[pj]
         d = np.linalg.norm(self.pos[pi] - self.pos[pj], axis=1)
         rel = (self.rad[pi] + self.rad[pj] - d) / np.minimum(self.rad[pi], self.rad[pj])
         worst = int(np.argmax(rel))
@@ -366,7 +368,7 @@ class Simulation:
         n = self.n_particles
         cell_of = cell_of[order]
         slots = np.arange(n, dtype=np.int64)  # after the sort, cell c holds slots cell_start[c]...
-        start, pj = half_pair_list(self.pos, self.rad, self.skin, cell_of, cell_start, slots, g.dims)
+        start, pj = half_pair_list(self.pos, self.rad, self.skin, cell_of, cell_start, g.dims)
         hist = np.zeros((pj.size, 6))
         state = np.zeros(pj.size if self.has_bonds else 0, dtype=np.int8)
         ref = np.zeros(pj.size if self.has_bonds else 0)
@@ -377,7 +379,7 @@ class Simulation:
             self.bond_state, self.bond_ref = state, ref
         self.pair_start, self.pair_j, self.pair_hist = start, pj, hist
         self.pair_i = np.repeat(np.arange(n, dtype=np.int32), np.diff(start))
-        self.jstart, self.jlist = transpose_pairs(n, pj)
+        self.jstart, self.jslot = transpose_pairs(n, pj)
         self.pair_out = np.zeros((pj.size, PAIR_OUT_COLS))
         self.pair_active = np.ones(pj.size, dtype=np.int8)
         # wall candidates, sorted by particle then primitive
@@ -489,7 +491,7 @@ class Simulation:
     def _kernel_args(self):
         state = (self.pos, self.vel, self.omg, self.force, self.torque, self.rad, self.mass,
                  self.inv_mass, self.inv_inertia, self.mat, self.pos_ref, self.disp2)
-        pairs = (self.pair_start, self.pair_i, self.pair_j, self.jstart, self.jlist, self.pair_hist,
+        pairs = (self.pair_start, self.pair_i, self.pair_j, self.jstart, self.jslot, self.pair_hist,
                  self.bond_state, self.bond_ref, self.pair_out, self.pair_active)
         cands = (self.cand_start, self.cand_k, self.cand_hist, self.cand_out, self.tool_cands)
         prims = (self.walls.ptypes, self.walls.body, self.walls.world, self.walls.material,

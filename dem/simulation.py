@@ -44,8 +44,9 @@ TANGENTIAL_MASS_FACTOR = 3.5
 HERTZ_LIMIT_FRACTION_OF_RAYLEIGH = 0.3
 #: initial overlaps above this fraction of the smaller radius are refused
 INITIAL_OVERLAP_TOLERANCE = 0.05
-#: below this many particles the kernels run on one thread
-SMALL_SYSTEM = 4000
+#: below this many particles the kernels run on one thread (with the OpenMP layer, 2 threads
+#: already ran a 385-particle hopper trial 1.28x faster than 1; measured 2026-12-12, 2 cores)
+SMALL_SYSTEM = 256
 
 
 class Tool:

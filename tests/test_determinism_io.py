@@ -100,3 +100,15 @@ def test_vtk_and_npz_snapshots(tmp_path):
     data = np.load(npz)
     assert np.array_equal(data["pos_m"], sim.pos) and data["ids"].shape == (50,)
     assert not [f for f in os.listdir(tmp_path) if f.endswith(".tmp")]  # atomic: no leftovers
+
+
+@pytest.mark.skipif("NUMBA_THREADING_LAYER" in os.environ
+                    or "NUMBA_THREADING_LAYER_PRIORITY" in os.environ,
+                    reason="the user chose a threading layer")
+def test_threading_layer_is_not_tbb_by_default():
+    """numba 0.68's TBB layer leaked ~10 bytes per particle per step here (docs/engine.md), so
+    ``import dem`` makes Numba prefer OpenMP, then workqueue."""
+    import numba
+    sim = build(2, n=300)
+    sim.run(steps=5)
+    assert numba.threading_layer() in ("omp", "workqueue")

@@ -190,17 +190,24 @@ def _refine_line(g: np.ndarray, gf: np.ndarray, a0: float, b0: float, xs: np.nda
     Y = rows[ii, j][good] + d[good]
     if len(X) < 10:
         return "edge too weak at full resolution"
-    # Huber IRLS
-    wts = np.ones(len(X))
-    coef = np.array([a_full, b_full])
-    for _ in range(8):
-        A = np.c_[np.ones(len(X)), X] * wts[:, None]
-        coef = np.linalg.lstsq(A, Y * wts, rcond=None)[0]
-        r = Y - (coef[0] + coef[1] * X)
-        sc = max(1.4826 * np.median(np.abs(r)), 0.1)
-        u = np.abs(r) / (1.345 * sc)
-        wts = np.sqrt(np.where(u <= 1, 1.0, 1.0 / np.maximum(u, 1e-9)))
+    coef = huber_line(X, Y, iters=8, min_scale_px=0.1)
     return float(coef[0]), float(coef[1]), X
+
+
+def huber_line(t, y, iters=6, min_scale_px=0.05):
+    """Huber-weighted (IRLS) straight-line fit y = c0 + c1 t; returns (c0, c1).
+
+    The residual scale is 1.4826 x the median absolute residual, floored at ``min_scale_px``."""
+    w = np.ones(len(t))
+    coef = np.zeros(2)
+    for _ in range(iters):
+        A = np.c_[np.ones(len(t)), t] * w[:, None]
+        coef = np.linalg.lstsq(A, y * w, rcond=None)[0]
+        r = y - (coef[0] + coef[1] * t)
+        sc = max(1.4826 * np.median(np.abs(r)), min_scale_px)
+        z = np.abs(r) / (1.345 * sc)
+        w = np.sqrt(np.where(z <= 1, 1.0, 1.0 / np.maximum(z, 1e-9)))
+    return coef
 
 
 @dataclass

@@ -42,6 +42,7 @@ import cv2
 import numpy as np
 
 from .errors import ScaleNotFoundError
+from .floor import huber_line
 
 __all__ = ["aruco_px_per_m", "resolve_scale", "check_scale_args", "hopper_rim_width_px"]
 
@@ -123,20 +124,6 @@ def _crossing(prof: np.ndarray, lo: float | None = None, n_plateau: int = 3):
     j = int(np.argmax(above))
     a, b = prof[j - 1], prof[j]
     return (j - 1) + (lev - a) / (b - a) if b != a else j - 0.5
-
-
-def _huber_line(t, y, iters=6):
-    """Huber-weighted straight-line fit y = c0 + c1 t."""
-    w = np.ones(len(t))
-    coef = np.zeros(2)
-    for _ in range(iters):
-        A = np.c_[np.ones(len(t)), t] * w[:, None]
-        coef = np.linalg.lstsq(A, y * w, rcond=None)[0]
-        r = y - (coef[0] + coef[1] * t)
-        sc = max(1.4826 * np.median(np.abs(r)), 0.05)
-        z = np.abs(r) / (1.345 * sc)
-        w = np.sqrt(np.where(z <= 1, 1.0, 1.0 / np.maximum(z, 1e-9)))
-    return coef
 
 
 def hopper_rim_width_px(contrast_img: np.ndarray, floor, apex_u: float, apex_v: float) -> float:
@@ -301,7 +288,7 @@ def hopper_rim_width_px(contrast_img: np.ndarray, floor, apex_u: float, apex_v: 
         if len(pts) < 5:
             raise ScaleNotFoundError(f"{what}: the hopper's {'left' if side < 0 else 'right'} wall is not visible")
         p = np.array(pts, float)
-        c = _huber_line(p[:, 0], p[:, 1])
+        c = huber_line(p[:, 0], p[:, 1])
         walls.append(c[0] + c[1] * y_rim)
     width = float(walls[1] - walls[0])
     bottom = np.flatnonzero(comp[bot])

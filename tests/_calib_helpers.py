@@ -7,23 +7,26 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 VIDEO = os.path.join(REPO, "videos", "hopper.mp4")
 
 
-def calib(args, cwd, env_extra=None, timeout=600, analytic=False):
+def _env(env_extra, analytic):
+    """The child's environment: this checkout first on the path, optionally the analytic
+    simulator, then ``env_extra``."""
     env = dict(os.environ)
     env["PYTHONPATH"] = REPO + os.pathsep + env.get("PYTHONPATH", "")
     if analytic:
         env["CALIB_SIMULATOR"] = "analytic"
     env.update(env_extra or {})
-    return subprocess.run([sys.executable, "-m", "calib.cli", *args], cwd=cwd, env=env,
-                          capture_output=True, text=True, timeout=timeout)
+    return env
+
+
+def calib(args, cwd, env_extra=None, timeout=600, analytic=False):
+    return subprocess.run([sys.executable, "-m", "calib.cli", *args], cwd=cwd,
+                          env=_env(env_extra, analytic), capture_output=True, text=True,
+                          timeout=timeout)
 
 
 def popen(args, cwd, env_extra=None, analytic=True):
-    env = dict(os.environ)
-    env["PYTHONPATH"] = REPO + os.pathsep + env.get("PYTHONPATH", "")
-    if analytic:
-        env["CALIB_SIMULATOR"] = "analytic"
-    env.update(env_extra or {})
-    return subprocess.Popen([sys.executable, "-m", "calib.cli", *args], cwd=cwd, env=env,
+    return subprocess.Popen([sys.executable, "-m", "calib.cli", *args], cwd=cwd,
+                            env=_env(env_extra, analytic),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 

@@ -120,7 +120,6 @@ def _one_seed(card, targets, cfg: SimConfig, seed: int, frame_path: str | None, 
     from dem.hopper import run_hopper_trial
     from dem.render import render_simulation
 
-    t0 = time.perf_counter()
     r = run_hopper_trial(card, opening_m=targets.opening_m, scale=cfg.scale, seed=seed, keep_sim=True,
                          max_s=cfg.max_s, noflow_check_s=cfg.noflow_check_s)
     times["fill_s"] += r.fill_wall_s

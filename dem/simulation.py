@@ -17,14 +17,13 @@ The time step is derived from the stiffest contact and the smallest particle (se
 from __future__ import annotations
 
 import math
-import time as _time
 
 import numba
 import numpy as np
 import pandas as pd
 
 from . import geometry as geo
-from .contact import BOND_BROKEN, BOND_INTACT
+from .contact import BOND_INTACT
 from .errors import SimulationError, require_finite_array, require_nonnegative, require_positive
 from .kernels import PAIR_OUT_COLS, STATUS_NONFINITE, STATUS_REBUILD, advance, prime_forces
 from .kinematics import PrescribedMotion

@@ -86,7 +86,8 @@ def write_snapshot_npz(path: str, sim) -> None:
                  omega_rad_s=sim.omg, radius_m=sim.rad, mass_kg=sim.mass, material=sim.mat)
 
 
-_TRANSIENT = ("pair_out", "pair_active", "cand_out", "disp2", "jstart", "jslot", "jlist")
+_TRANSIENT = ("pair_out", "pair_active", "cand_out", "disp2", "jstart", "jslot", "jlist",
+              "pair_blocks", "gather_blocks")
 
 
 def save_checkpoint(path: str, sim) -> None:
@@ -99,8 +100,6 @@ def save_checkpoint(path: str, sim) -> None:
 
 def load_checkpoint(path: str):
     """Load a checkpoint written by :func:`save_checkpoint` and return the Simulation."""
-    from .kernels import PAIR_OUT_COLS
-    from .neighbors import transpose_pairs
     from .simulation import Simulation
     if not os.path.exists(path):
         raise ValueError(f"checkpoint file {path!r} does not exist")
@@ -114,9 +113,5 @@ def load_checkpoint(path: str):
     sim = Simulation.__new__(Simulation)
     sim.__dict__.update(blob["state"])
     if hasattr(sim, "pair_i"):
-        sim.pair_out = np.zeros((sim.pair_i.size, PAIR_OUT_COLS))
-        sim.pair_active = np.ones(sim.pair_i.size, dtype=np.int8)  # first step recomputes all
-        sim.jstart, sim.jslot = transpose_pairs(sim.n_particles, sim.pair_j)
-        sim.cand_out = np.zeros((sim.cand_p.size, 6))
-        sim.disp2 = np.zeros(sim.n_particles)
+        sim.derive_list_arrays()
     return sim

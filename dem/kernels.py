@@ -31,100 +31,108 @@ PAIR_OUT_COLS = 6
 #: cand_out columns: force on the wall (0:3), torque on the wall's tool about its reference (3:6)
 
 
-@njit(cache=True, parallel=True)
+#: floating-point freedoms of the force kernels: fused multiply-add, reciprocal for division, no
+#: signed zeros (6 % faster pair kernel on the 20k bed). NaN and infinity stay IEEE (``nnan``,
+#: ``ninf`` would let the compiler drop the checks that stop a run on them).
+FASTMATH = {"contract", "arcp", "nsz"}
+
+
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_state, bond_ref,
-                table, dt, out, jslot, active, gravity, force, torque):
+                table, dt, out, jslot, active, gravity, force, torque, blocks):
     """Gravity plus i's side of every listed pair into ``force[i]``/``torque[i]``; the reaction
     data for j into ``out[jslot[p]]``. Returns the number of bonds that broke in this call.
 
-    Pairs are visited per particle i (CSR ``pair_start``), so i's data is loaded once.
+    Pairs are visited per particle i (CSR ``pair_start``), so i's data is loaded once; the
+    threads share the particles as whole work ``blocks`` (boundaries of index ranges of about
+    equal cost, :func:`neighbors.balanced_blocks`).
     ``active[p]`` = 1 when the pair interacted at the last step; pairs that are apart skip all
     writes except, when they separate, the ones that clear their history and zero their row."""
-    n = pos.shape[0]
     has_bonds = bond_state.shape[0] > 0
     nbroken = 0
-    for i in prange(n):
-        xi = pos[i, 0]
-        yi = pos[i, 1]
-        zi = pos[i, 2]
-        ri = rad[i]
-        fx = mass[i] * gravity[0]
-        fy = mass[i] * gravity[1]
-        fz = mass[i] * gravity[2]
-        tx = 0.0
-        ty = 0.0
-        tz = 0.0
-        for p in range(pair_start[i], pair_start[i + 1]):
-            j = pair_j[p]
-            dx = xi - pos[j, 0]
-            dy = yi - pos[j, 1]
-            dz = zi - pos[j, 2]
-            d2 = dx * dx + dy * dy + dz * dz
-            rsum = ri + rad[j]
-            intact = has_bonds and bond_state[p] == 1
-            if d2 >= rsum * rsum and not intact:
-                if active[p] != 0:
-                    q = jslot[p]
-                    for k in range(6):
-                        hist[p, k] = 0.0
-                        out[q, k] = 0.0
-                    active[p] = 0
-                continue
-            active[p] = 1
-            d = math.sqrt(d2)
-            inv_d = 1.0 / d
-            nx = dx * inv_d
-            ny = dy * inv_d
-            nz = dz * inv_d
-            delta = rsum - d
-            li = ri - 0.5 * delta
-            lj = rad[j] - 0.5 * delta
-            # omega x n for both particles; contact point is x_i - li n and x_j + lj n
-            cix = omg[i, 1] * nz - omg[i, 2] * ny
-            ciy = omg[i, 2] * nx - omg[i, 0] * nz
-            ciz = omg[i, 0] * ny - omg[i, 1] * nx
-            cjx = omg[j, 1] * nz - omg[j, 2] * ny
-            cjy = omg[j, 2] * nx - omg[j, 0] * nz
-            cjz = omg[j, 0] * ny - omg[j, 1] * nx
-            vx = vel[i, 0] - li * cix - vel[j, 0] - lj * cjx
-            vy = vel[i, 1] - li * ciy - vel[j, 1] - lj * cjy
-            vz = vel[i, 2] - li * ciz - vel[j, 2] - lj * cjz
-            wx = omg[i, 0] - omg[j, 0]
-            wy = omg[i, 1] - omg[j, 1]
-            wz = omg[i, 2] - omg[j, 2]
-            r_eff = ri * rad[j] / rsum
-            m_eff = mass[i] * mass[j] / (mass[i] + mass[j])
-            fn, ftx, fty, ftz, mrx, mry, mrz, b = contact_force(
-                table, mat[i], mat[j], delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, r_eff, m_eff,
-                dt, hist, p, bond_state, bond_ref)
-            nbroken += b
-            cfx = fn * nx + ftx
-            cfy = fn * ny + fty
-            cfz = fn * nz + ftz
-            # torque on i from the tangential force at -li n: (-li n) x Ft; j's lever is lj
-            tix = -li * (ny * ftz - nz * fty)
-            tiy = -li * (nz * ftx - nx * ftz)
-            tiz = -li * (nx * fty - ny * ftx)
-            ratio = lj / li
-            fx += cfx
-            fy += cfy
-            fz += cfz
-            tx += tix + mrx
-            ty += tiy + mry
-            tz += tiz + mrz
-            q = jslot[p]
-            out[q, 0] = cfx
-            out[q, 1] = cfy
-            out[q, 2] = cfz
-            out[q, 3] = ratio * tix - mrx
-            out[q, 4] = ratio * tiy - mry
-            out[q, 5] = ratio * tiz - mrz
-        force[i, 0] = fx
-        force[i, 1] = fy
-        force[i, 2] = fz
-        torque[i, 0] = tx
-        torque[i, 1] = ty
-        torque[i, 2] = tz
+    for blk in prange(blocks.shape[0] - 1):
+        for i in range(blocks[blk], blocks[blk + 1]):
+            xi = pos[i, 0]
+            yi = pos[i, 1]
+            zi = pos[i, 2]
+            ri = rad[i]
+            fx = mass[i] * gravity[0]
+            fy = mass[i] * gravity[1]
+            fz = mass[i] * gravity[2]
+            tx = 0.0
+            ty = 0.0
+            tz = 0.0
+            for p in range(pair_start[i], pair_start[i + 1]):
+                j = pair_j[p]
+                dx = xi - pos[j, 0]
+                dy = yi - pos[j, 1]
+                dz = zi - pos[j, 2]
+                d2 = dx * dx + dy * dy + dz * dz
+                rsum = ri + rad[j]
+                intact = has_bonds and bond_state[p] == 1
+                if d2 >= rsum * rsum and not intact:
+                    if active[p] != 0:
+                        q = jslot[p]
+                        for k in range(6):
+                            hist[p, k] = 0.0
+                            out[q, k] = 0.0
+                        active[p] = 0
+                    continue
+                active[p] = 1
+                d = math.sqrt(d2)
+                inv_d = 1.0 / d
+                nx = dx * inv_d
+                ny = dy * inv_d
+                nz = dz * inv_d
+                delta = rsum - d
+                li = ri - 0.5 * delta
+                lj = rad[j] - 0.5 * delta
+                # omega x n for both particles; contact point is x_i - li n and x_j + lj n
+                cix = omg[i, 1] * nz - omg[i, 2] * ny
+                ciy = omg[i, 2] * nx - omg[i, 0] * nz
+                ciz = omg[i, 0] * ny - omg[i, 1] * nx
+                cjx = omg[j, 1] * nz - omg[j, 2] * ny
+                cjy = omg[j, 2] * nx - omg[j, 0] * nz
+                cjz = omg[j, 0] * ny - omg[j, 1] * nx
+                vx = vel[i, 0] - li * cix - vel[j, 0] - lj * cjx
+                vy = vel[i, 1] - li * ciy - vel[j, 1] - lj * cjy
+                vz = vel[i, 2] - li * ciz - vel[j, 2] - lj * cjz
+                wx = omg[i, 0] - omg[j, 0]
+                wy = omg[i, 1] - omg[j, 1]
+                wz = omg[i, 2] - omg[j, 2]
+                r_eff = ri * rad[j] / rsum
+                m_eff = mass[i] * mass[j] / (mass[i] + mass[j])
+                fn, ftx, fty, ftz, mrx, mry, mrz, b = contact_force(
+                    table, mat[i], mat[j], delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, r_eff, m_eff,
+                    dt, hist, p, bond_state, bond_ref)
+                nbroken += b
+                cfx = fn * nx + ftx
+                cfy = fn * ny + fty
+                cfz = fn * nz + ftz
+                # torque on i from the tangential force at -li n: (-li n) x Ft; j's lever is lj
+                tix = -li * (ny * ftz - nz * fty)
+                tiy = -li * (nz * ftx - nx * ftz)
+                tiz = -li * (nx * fty - ny * ftx)
+                ratio = lj / li
+                fx += cfx
+                fy += cfy
+                fz += cfz
+                tx += tix + mrx
+                ty += tiy + mry
+                tz += tiz + mrz
+                q = jslot[p]
+                out[q, 0] = cfx
+                out[q, 1] = cfy
+                out[q, 2] = cfz
+                out[q, 3] = ratio * tix - mrx
+                out[q, 4] = ratio * tiy - mry
+                out[q, 5] = ratio * tiz - mrz
+            force[i, 0] = fx
+            force[i, 1] = fy
+            force[i, 2] = fz
+            torque[i, 0] = tx
+            torque[i, 1] = ty
+            torque[i, 2] = tz
     return nbroken
 
 
@@ -152,124 +160,124 @@ def _mesh_duplicate(i, c, cand_start, cand_prim, ptypes, world, prim_group, prim
     return False
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def gather_forces(pos, vel, omg, rad, mass, mat, force, torque, local_damping, jstart,
                   pair_out, cand_start, cand_prim, cand_hist, cand_out, ptypes, world, prim_mat,
                   prim_owner, prim_group, prim_active, tool_x, tool_v, tool_w, table, dt,
-                  inv_mass, inv_inertia):
+                  inv_mass, inv_inertia, blocks):
     """Total force and torque on every particle: ``force``/``torque`` hold gravity and i's side
     of its pairs (from :func:`pair_forces`); add the pair reactions where the particle is j, the
     walls and optional local damping, then the closing half kick v += F dt / (2 m) (none when
-    dt = 0)."""
-    n = pos.shape[0]
+    dt = 0). Threads share the particles as whole work ``blocks``."""
     empty_b = np.zeros(0, dtype=np.int8)
     empty_r = np.zeros(0)
-    for i in prange(n):
-        fx = force[i, 0]
-        fy = force[i, 1]
-        fz = force[i, 2]
-        tx = torque[i, 0]
-        ty = torque[i, 1]
-        tz = torque[i, 2]
-        for q in range(jstart[i], jstart[i + 1]):
-            fx -= pair_out[q, 0]
-            fy -= pair_out[q, 1]
-            fz -= pair_out[q, 2]
-            tx += pair_out[q, 3]
-            ty += pair_out[q, 4]
-            tz += pair_out[q, 5]
-        for c in range(cand_start[i], cand_start[i + 1]):
-            k = cand_prim[c]
-            for a in range(6):
-                cand_out[c, a] = 0.0
-            if prim_active[k] == 0:
+    for blk in prange(blocks.shape[0] - 1):
+        for i in range(blocks[blk], blocks[blk + 1]):
+            fx = force[i, 0]
+            fy = force[i, 1]
+            fz = force[i, 2]
+            tx = torque[i, 0]
+            ty = torque[i, 1]
+            tz = torque[i, 2]
+            for q in range(jstart[i], jstart[i + 1]):
+                fx -= pair_out[q, 0]
+                fy -= pair_out[q, 1]
+                fz -= pair_out[q, 2]
+                tx += pair_out[q, 3]
+                ty += pair_out[q, 4]
+                tz += pair_out[q, 5]
+            for c in range(cand_start[i], cand_start[i + 1]):
+                k = cand_prim[c]
                 for a in range(6):
-                    cand_hist[c, a] = 0.0
-                continue
-            dist, nx, ny, nz, feature = primitive_distance(ptypes[k], world[k],
-                                                           pos[i, 0], pos[i, 1], pos[i, 2])
-            delta = rad[i] - dist
-            if delta <= 0.0 or delta >= 2.0 * rad[i]:
-                for a in range(6):
-                    cand_hist[c, a] = 0.0
-                continue
-            cpx = pos[i, 0] - dist * nx
-            cpy = pos[i, 1] - dist * ny
-            cpz = pos[i, 2] - dist * nz
-            if prim_group[k] >= 0:
-                if _mesh_duplicate(i, c, cand_start, cand_prim, ptypes, world, prim_group,
-                                   prim_active, rad, pos, cpx, cpy, cpz, dist, 1e-9 + 1e-6 * rad[i]):
+                    cand_out[c, a] = 0.0
+                if prim_active[k] == 0:
                     for a in range(6):
                         cand_hist[c, a] = 0.0
                     continue
-            li = dist
-            t = prim_owner[k]
-            wvx = 0.0
-            wvy = 0.0
-            wvz = 0.0
-            wwx = 0.0
-            wwy = 0.0
-            wwz = 0.0
-            rx = 0.0
-            ry = 0.0
-            rz = 0.0
-            if t >= 0:
-                rx = cpx - tool_x[t, 0]
-                ry = cpy - tool_x[t, 1]
-                rz = cpz - tool_x[t, 2]
-                wwx = tool_w[t, 0]
-                wwy = tool_w[t, 1]
-                wwz = tool_w[t, 2]
-                wvx = tool_v[t, 0] + wwy * rz - wwz * ry
-                wvy = tool_v[t, 1] + wwz * rx - wwx * rz
-                wvz = tool_v[t, 2] + wwx * ry - wwy * rx
-            cix = omg[i, 1] * nz - omg[i, 2] * ny
-            ciy = omg[i, 2] * nx - omg[i, 0] * nz
-            ciz = omg[i, 0] * ny - omg[i, 1] * nx
-            vx = vel[i, 0] - li * cix - wvx
-            vy = vel[i, 1] - li * ciy - wvy
-            vz = vel[i, 2] - li * ciz - wvz
-            fn, ftx, fty, ftz, mrx, mry, mrz, _b = contact_force(
-                table, mat[i], prim_mat[k], delta, nx, ny, nz, vx, vy, vz,
-                omg[i, 0] - wwx, omg[i, 1] - wwy, omg[i, 2] - wwz, rad[i], mass[i], dt,
-                cand_hist, c, empty_b, empty_r)
-            cfx = fn * nx + ftx
-            cfy = fn * ny + fty
-            cfz = fn * nz + ftz
-            fx += cfx
-            fy += cfy
-            fz += cfz
-            tx += -li * (ny * ftz - nz * fty) + mrx
-            ty += -li * (nz * ftx - nx * ftz) + mry
-            tz += -li * (nx * fty - ny * ftx) + mrz
-            cand_out[c, 0] = -cfx
-            cand_out[c, 1] = -cfy
-            cand_out[c, 2] = -cfz
-            # torque on the tool about its reference point: r x (-F) - M_r
-            cand_out[c, 3] = -(ry * cfz - rz * cfy) - mrx
-            cand_out[c, 4] = -(rz * cfx - rx * cfz) - mry
-            cand_out[c, 5] = -(rx * cfy - ry * cfx) - mrz
-        if local_damping > 0.0:
-            fx -= local_damping * abs(fx) * np.sign(vel[i, 0])
-            fy -= local_damping * abs(fy) * np.sign(vel[i, 1])
-            fz -= local_damping * abs(fz) * np.sign(vel[i, 2])
-            tx -= local_damping * abs(tx) * np.sign(omg[i, 0])
-            ty -= local_damping * abs(ty) * np.sign(omg[i, 1])
-            tz -= local_damping * abs(tz) * np.sign(omg[i, 2])
-        force[i, 0] = fx
-        force[i, 1] = fy
-        force[i, 2] = fz
-        torque[i, 0] = tx
-        torque[i, 1] = ty
-        torque[i, 2] = tz
-        a = 0.5 * dt * inv_mass[i]
-        b = 0.5 * dt * inv_inertia[i]
-        vel[i, 0] += a * fx
-        vel[i, 1] += a * fy
-        vel[i, 2] += a * fz
-        omg[i, 0] += b * tx
-        omg[i, 1] += b * ty
-        omg[i, 2] += b * tz
+                dist, nx, ny, nz, feature = primitive_distance(ptypes[k], world[k],
+                                                               pos[i, 0], pos[i, 1], pos[i, 2])
+                delta = rad[i] - dist
+                if delta <= 0.0 or delta >= 2.0 * rad[i]:
+                    for a in range(6):
+                        cand_hist[c, a] = 0.0
+                    continue
+                cpx = pos[i, 0] - dist * nx
+                cpy = pos[i, 1] - dist * ny
+                cpz = pos[i, 2] - dist * nz
+                if prim_group[k] >= 0:
+                    if _mesh_duplicate(i, c, cand_start, cand_prim, ptypes, world, prim_group,
+                                       prim_active, rad, pos, cpx, cpy, cpz, dist, 1e-9 + 1e-6 * rad[i]):
+                        for a in range(6):
+                            cand_hist[c, a] = 0.0
+                        continue
+                li = dist
+                t = prim_owner[k]
+                wvx = 0.0
+                wvy = 0.0
+                wvz = 0.0
+                wwx = 0.0
+                wwy = 0.0
+                wwz = 0.0
+                rx = 0.0
+                ry = 0.0
+                rz = 0.0
+                if t >= 0:
+                    rx = cpx - tool_x[t, 0]
+                    ry = cpy - tool_x[t, 1]
+                    rz = cpz - tool_x[t, 2]
+                    wwx = tool_w[t, 0]
+                    wwy = tool_w[t, 1]
+                    wwz = tool_w[t, 2]
+                    wvx = tool_v[t, 0] + wwy * rz - wwz * ry
+                    wvy = tool_v[t, 1] + wwz * rx - wwx * rz
+                    wvz = tool_v[t, 2] + wwx * ry - wwy * rx
+                cix = omg[i, 1] * nz - omg[i, 2] * ny
+                ciy = omg[i, 2] * nx - omg[i, 0] * nz
+                ciz = omg[i, 0] * ny - omg[i, 1] * nx
+                vx = vel[i, 0] - li * cix - wvx
+                vy = vel[i, 1] - li * ciy - wvy
+                vz = vel[i, 2] - li * ciz - wvz
+                fn, ftx, fty, ftz, mrx, mry, mrz, _b = contact_force(
+                    table, mat[i], prim_mat[k], delta, nx, ny, nz, vx, vy, vz,
+                    omg[i, 0] - wwx, omg[i, 1] - wwy, omg[i, 2] - wwz, rad[i], mass[i], dt,
+                    cand_hist, c, empty_b, empty_r)
+                cfx = fn * nx + ftx
+                cfy = fn * ny + fty
+                cfz = fn * nz + ftz
+                fx += cfx
+                fy += cfy
+                fz += cfz
+                tx += -li * (ny * ftz - nz * fty) + mrx
+                ty += -li * (nz * ftx - nx * ftz) + mry
+                tz += -li * (nx * fty - ny * ftx) + mrz
+                cand_out[c, 0] = -cfx
+                cand_out[c, 1] = -cfy
+                cand_out[c, 2] = -cfz
+                # torque on the tool about its reference point: r x (-F) - M_r
+                cand_out[c, 3] = -(ry * cfz - rz * cfy) - mrx
+                cand_out[c, 4] = -(rz * cfx - rx * cfz) - mry
+                cand_out[c, 5] = -(rx * cfy - ry * cfx) - mrz
+            if local_damping > 0.0:
+                fx -= local_damping * abs(fx) * np.sign(vel[i, 0])
+                fy -= local_damping * abs(fy) * np.sign(vel[i, 1])
+                fz -= local_damping * abs(fz) * np.sign(vel[i, 2])
+                tx -= local_damping * abs(tx) * np.sign(omg[i, 0])
+                ty -= local_damping * abs(ty) * np.sign(omg[i, 1])
+                tz -= local_damping * abs(tz) * np.sign(omg[i, 2])
+            force[i, 0] = fx
+            force[i, 1] = fy
+            force[i, 2] = fz
+            torque[i, 0] = tx
+            torque[i, 1] = ty
+            torque[i, 2] = tz
+            a = 0.5 * dt * inv_mass[i]
+            b = 0.5 * dt * inv_inertia[i]
+            vel[i, 0] += a * fx
+            vel[i, 1] += a * fy
+            vel[i, 2] += a * fz
+            omg[i, 0] += b * tx
+            omg[i, 1] += b * ty
+            omg[i, 2] += b * tz
 
 
 @njit(cache=True, parallel=True)
@@ -328,18 +336,19 @@ def accumulate_tool_loads(tool_cands, cand_prim, prim_owner, cand_out, last, tot
 def prime_forces(state, pairs, cands, prims, tools, table, params, counters):
     """Forces and torques at the current positions without a step (dt = 0: no history change)."""
     pos, vel, omg, force, torque, rad, mass, inv_mass, inv_inertia, mat, pos_ref, disp2 = state
-    pair_start, pair_i, pair_j, jstart, jslot, hist, bond_state, bond_ref, pair_out, active = pairs
-    cand_start, cand_prim, cand_hist, cand_out, tool_cands = cands
+    pair_start, pair_i, pair_j, jstart, jslot, hist, bond_state, bond_ref, pair_out, active, \
+        pair_blocks = pairs
+    cand_start, cand_prim, cand_hist, cand_out, tool_cands, gather_blocks = cands
     ptypes, body, world, prim_mat, prim_owner, prim_group, prim_active = prims
     tool_R, tool_x, tool_v, tool_w, tool_disp, tool_last, tool_total = tools
     update_tool_primitives(ptypes, body, world, prim_owner, tool_R[0], tool_x[0])
     counters[0] += pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist,
                                bond_state, bond_ref, table, 0.0, pair_out, jslot, active,
-                               params[0:3], force, torque)
+                               params[0:3], force, torque, pair_blocks)
     gather_forces(pos, vel, omg, rad, mass, mat, force, torque, params[3], jstart, pair_out,
                   cand_start, cand_prim, cand_hist, cand_out, ptypes, world, prim_mat,
                   prim_owner, prim_group, prim_active, tool_x[0], tool_v[0], tool_w[0], table, 0.0,
-                  inv_mass, inv_inertia)
+                  inv_mass, inv_inertia, gather_blocks)
 
 
 @njit(cache=True)
@@ -351,8 +360,9 @@ def advance(nsteps, resume_after_rebuild, dt, state, pairs, cands, prims, tools,
     already drifted; rebuild, then call again with ``resume_after_rebuild=True``.
     """
     pos, vel, omg, force, torque, rad, mass, inv_mass, inv_inertia, mat, pos_ref, disp2 = state
-    pair_start, pair_i, pair_j, jstart, jslot, hist, bond_state, bond_ref, pair_out, active = pairs
-    cand_start, cand_prim, cand_hist, cand_out, tool_cands = cands
+    pair_start, pair_i, pair_j, jstart, jslot, hist, bond_state, bond_ref, pair_out, active, \
+        pair_blocks = pairs
+    cand_start, cand_prim, cand_hist, cand_out, tool_cands, gather_blocks = cands
     ptypes, body, world, prim_mat, prim_owner, prim_group, prim_active = prims
     tool_R, tool_x, tool_v, tool_w, tool_disp, tool_last, tool_total = tools
     gravity = params[0:3]
@@ -372,11 +382,11 @@ def advance(nsteps, resume_after_rebuild, dt, state, pairs, cands, prims, tools,
         update_tool_primitives(ptypes, body, world, prim_owner, tool_R[s], tool_x[s])
         counters[0] += pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist,
                                    bond_state, bond_ref, table, dt, pair_out, jslot, active,
-                                   gravity, force, torque)
+                                   gravity, force, torque, pair_blocks)
         gather_forces(pos, vel, omg, rad, mass, mat, force, torque, local_damping, jstart,
                       pair_out, cand_start, cand_prim, cand_hist, cand_out, ptypes, world,
                       prim_mat, prim_owner, prim_group, prim_active, tool_x[s], tool_v[s],
-                      tool_w[s], table, dt, inv_mass, inv_inertia)
+                      tool_w[s], table, dt, inv_mass, inv_inertia, gather_blocks)
         if tool_cands.shape[0] > 0 or tool_last.shape[0] > 0:
             accumulate_tool_loads(tool_cands, cand_prim, prim_owner, cand_out, tool_last, tool_total)
     return nsteps, STATUS_DONE, -1

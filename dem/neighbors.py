@@ -219,3 +219,56 @@ def carry_wall_state(old_to_new, old_p, old_k, old_hist, cand_start, cand_k, his
         if q >= 0:
             for k in range(6):
                 hist[q, k] = old_hist[c, k]
+
+
+#: work blocks per parallel loop. Threads take equal shares of whole blocks (static schedule), so
+#: many blocks of equal cost balance any thread count; the blocks never change a result (every
+#: particle's sums are independent of the others)
+WORK_BLOCKS = 64
+#: relative costs (one touching particle pair = 1), measured on the settled 20k bed
+COST_PARTICLE = 0.1
+COST_LISTED_PAIR = 0.3
+COST_REACTION_ROW = 0.15
+COST_WALL_CANDIDATE = 1.0
+
+
+@njit(cache=True)
+def touching_per_row(pos, rad, pair_start, pair_j):
+    """Number of touching pairs in each half-list row (particle i)."""
+    n = pair_start.shape[0] - 1
+    out = np.zeros(n, dtype=np.int64)
+    for i in range(n):
+        for p in range(pair_start[i], pair_start[i + 1]):
+            j = pair_j[p]
+            d2 = 0.0
+            for a in range(3):
+                d = pos[i, a] - pos[j, a]
+                d2 += d * d
+            rs = rad[i] + rad[j]
+            if d2 < rs * rs:
+                out[i] += 1
+    return out
+
+
+def balanced_blocks(cost, nblocks: int | None = None) -> np.ndarray:
+    """Boundaries (nblocks + 1, first 0, last n) cutting particles 0..n-1 into consecutive blocks
+    of about equal summed ``cost``. A settled bed sorted bottom-up has twice as many contacts per
+    particle at the bottom as near the surface: an even split of the indices left one thread
+    idle a quarter of the time. ``nblocks`` defaults to :data:`WORK_BLOCKS`."""
+    nblocks = WORK_BLOCKS if nblocks is None else int(nblocks)
+    n = cost.shape[0]
+    cum = np.concatenate(([0.0], np.cumsum(cost, dtype=np.float64)))
+    cuts = np.searchsorted(cum, np.linspace(0.0, cum[-1], min(nblocks, max(n, 1)) + 1), side="left")
+    cuts = np.clip(cuts, 0, n).astype(np.int64)
+    cuts[0], cuts[-1] = 0, n
+    return np.maximum.accumulate(cuts)
+
+
+def pair_and_gather_blocks(pos, rad, pair_start, pair_j, jstart, cand_start):
+    """Work blocks for the pair kernel (cost: listed and touching pairs of row i) and for the
+    gather (reaction rows and wall candidates of particle i)."""
+    listed = np.diff(pair_start)
+    pair_cost = COST_PARTICLE + COST_LISTED_PAIR * listed + touching_per_row(pos, rad, pair_start, pair_j)
+    gather_cost = (COST_PARTICLE + COST_REACTION_ROW * np.diff(jstart)
+                   + COST_WALL_CANDIDATE * np.diff(cand_start))
+    return balanced_blocks(pair_cost), balanced_blocks(gather_cost)

@@ -30,7 +30,7 @@ from .kinematics import PrescribedMotion
 from .materials import (COL_DEFINED, COL_KN, COL_KS, COL_MODEL, MODEL_LINEAR, ContactLaw, Material,
                         pair_table, rayleigh_time)
 from .neighbors import (CellGrid, bin_particles, carry_pair_state, carry_wall_state, half_pair_list,
-                        transpose_pairs)
+                        pair_and_gather_blocks, transpose_pairs)
 from .walls import PrimitiveTable, wall_candidates
 
 #: default fraction of the stability limit used when no time step is given
@@ -379,9 +379,6 @@ class Simulation:
             self.bond_state, self.bond_ref = state, ref
         self.pair_start, self.pair_j, self.pair_hist = start, pj, hist
         self.pair_i = np.repeat(np.arange(n, dtype=np.int32), np.diff(start))
-        self.jstart, self.jslot = transpose_pairs(n, pj)
-        self.pair_out = np.zeros((pj.size, PAIR_OUT_COLS))
-        self.pair_active = np.ones(pj.size, dtype=np.int8)
         # wall candidates, sorted by particle then primitive
         self._update_tool_world(self.time)
         cp, ck = wall_candidates(self.pos, self.rad, self.skin, self.walls.ptypes, self.walls.world,
@@ -393,12 +390,24 @@ class Simulation:
         chist = np.zeros((cp.size, 6))
         carry_wall_state(old_to_new, self.cand_p, self.cand_k, self.cand_hist, cand_start, ck, chist)
         self.cand_p, self.cand_k, self.cand_hist, self.cand_start = cp, ck, chist, cand_start
-        self.cand_out = np.zeros((cp.size, 6))
         self.tool_cands = np.flatnonzero(self.walls.owner[ck] >= 0).astype(np.int64)
         self.pos_ref = self.pos.copy()
-        self.disp2 = np.zeros(n)
+        self.derive_list_arrays()
         self._tool_ref = [t.motion.pose(self.time) for t in self.tools]
         self.rebuilds += 1
+
+    def derive_list_arrays(self) -> None:
+        """The arrays that follow from the pair and wall lists (not saved in checkpoints): the
+        reaction slots by j, the kernels' output rows, the pair activity flags (all on: the next
+        force evaluation visits every pair) and the balanced work blocks of the two kernels."""
+        n = self.n_particles
+        self.jstart, self.jslot = transpose_pairs(n, self.pair_j)
+        self.pair_out = np.zeros((self.pair_j.size, PAIR_OUT_COLS))
+        self.pair_active = np.ones(self.pair_j.size, dtype=np.int8)
+        self.cand_out = np.zeros((self.cand_k.size, 6))
+        self.disp2 = np.zeros(n)
+        self.pair_blocks, self.gather_blocks = pair_and_gather_blocks(
+            self.pos, self.rad, self.pair_start, self.pair_j, self.jstart, self.cand_start)
 
     def _update_tool_world(self, t: float) -> None:
         for tool in self.tools:
@@ -492,8 +501,9 @@ class Simulation:
         state = (self.pos, self.vel, self.omg, self.force, self.torque, self.rad, self.mass,
                  self.inv_mass, self.inv_inertia, self.mat, self.pos_ref, self.disp2)
         pairs = (self.pair_start, self.pair_i, self.pair_j, self.jstart, self.jslot, self.pair_hist,
-                 self.bond_state, self.bond_ref, self.pair_out, self.pair_active)
-        cands = (self.cand_start, self.cand_k, self.cand_hist, self.cand_out, self.tool_cands)
+                 self.bond_state, self.bond_ref, self.pair_out, self.pair_active, self.pair_blocks)
+        cands = (self.cand_start, self.cand_k, self.cand_hist, self.cand_out, self.tool_cands,
+                 self.gather_blocks)
         prims = (self.walls.ptypes, self.walls.body, self.walls.world, self.walls.material,
                  self.walls.owner, self.walls.group, self.walls.active)
         return state, pairs, cands, prims

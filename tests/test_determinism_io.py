@@ -30,6 +30,26 @@ def by_id(sim, arr):
     return arr[np.argsort(sim.ids)]
 
 
+def test_work_blocks_balance_the_cost_and_never_change_a_result(monkeypatch):
+    from dem import neighbors
+    cost = np.r_[np.full(500, 3.0), np.full(500, 1.0)]  # a bed: busy bottom, light top
+    cuts = neighbors.balanced_blocks(cost, 4)
+    assert cuts[0] == 0 and cuts[-1] == cost.size and np.all(np.diff(cuts) >= 0)
+    shares = np.add.reduceat(cost, cuts[:-1])
+    assert np.all(np.abs(shares - cost.sum() / 4) <= cost.max())
+    assert cuts[2] < 400  # the even split (500) would give the first two blocks 3/4 of the work
+    assert np.array_equal(neighbors.balanced_blocks(np.ones(3), 8), [0, 1, 2, 3])  # <= n blocks
+    finals = []
+    for blocks in (1, 5, 64):
+        monkeypatch.setattr(neighbors, "WORK_BLOCKS", blocks)
+        sim = build(2, n=300)
+        sim.run(steps=800)
+        assert sim.pair_blocks.size == min(blocks, sim.n_particles) + 1
+        finals.append((by_id(sim, sim.pos), by_id(sim, sim.omg)))
+    for pos, omg in finals[1:]:
+        assert np.array_equal(pos, finals[0][0]) and np.array_equal(omg, finals[0][1])
+
+
 def test_bitwise_identical_for_1_and_2_threads_and_reruns():
     runs = []
     for threads in (1, 2, 1):

@@ -1,12 +1,17 @@
 """Settled-bed throughput: our engine against LIGGGHTS 3.8 on the same machine, same sitting.
 
     apt-get install -y liggghts openmpi-bin
-    python benchmarks/bed_vs_liggghts.py --particles 20000 100000 --steps 10000
+    python benchmarks/bed_vs_liggghts.py --particles 20000 --steps 10000 --rounds 3
+    python benchmarks/bed_vs_liggghts.py --particles 100000 --steps 5000 --rounds 1
 
-For each N it runs LIGGGHTS (2 MPI ranks, ``../shared/reference/liggghts/in.bed``) and then
-``dem bench bed`` (2 threads), alternating, and writes ``benchmarks/results/bed_<N>.json`` with
-both particle-steps/s figures and their ratio. LIGGGHTS's figure is N * STEPS / (loop time of the
-last run), as the input file prescribes.
+For each N and round it runs LIGGGHTS (2 MPI ranks, ``../shared/reference/liggghts/in.bed``),
+``dem bench bed --rolling-model constant`` (the input's ``cdt`` rolling friction: like for like)
+and ``dem bench bed --rolling-model spring`` (our default elastic-plastic rolling spring), each a
+fresh process on 2 threads; the order of LIGGGHTS and ours alternates between rounds, so a drift
+of the shared machine's speed does not favour one side. Each round's ratio is taken between
+runs of that round; the summary is the median over rounds with its range. LIGGGHTS's figure is
+N * STEPS / (loop time of the last run), as the input file prescribes. Writes
+``benchmarks/results/bed_<N>.json`` (atomically).
 """
 from __future__ import annotations
 
@@ -42,34 +47,66 @@ def run_liggghts(n: int, steps: int) -> dict:
             "particle_steps_per_second": int(atoms) * int(nsteps) / loop, "process_wall_s": wall}
 
 
-def run_ours(n: int, steps: int, threads: int) -> dict:
+def run_ours(n: int, steps: int, threads: int, rolling_model: str) -> dict:
     cmd = [sys.executable, "-m", "dem.cli", "bench", "bed", "--particles", str(n), "--steps",
-           str(steps), "--threads", str(threads), "--json"]
+           str(steps), "--threads", str(threads), "--rolling-model", rolling_model, "--json"]
     out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
     return json.loads(out)
 
 
+def one_round(n: int, steps: int, threads: int, liggghts_first: bool) -> dict:
+    runs = {}
+    order = ["liggghts", "constant", "spring"] if liggghts_first else ["constant", "spring", "liggghts"]
+    for what in order:
+        runs[what] = run_liggghts(n, steps) if what == "liggghts" else run_ours(n, steps, threads, what)
+    lig = runs["liggghts"]["particle_steps_per_second"]
+    return {"order": order, "load_average_1min_after": os.getloadavg()[0], "liggghts": runs["liggghts"],
+            "ours_constant_rolling": runs["constant"], "ours_spring_rolling": runs["spring"],
+            "ratio_constant": runs["constant"]["particle_steps_per_second"] / lig,
+            "ratio_spring": runs["spring"]["particle_steps_per_second"] / lig}
+
+
+def summary(values) -> dict:
+    v = sorted(values)
+    mid = len(v) // 2
+    median = v[mid] if len(v) % 2 else 0.5 * (v[mid - 1] + v[mid])
+    return {"median": median, "min": v[0], "max": v[-1], "rounds": len(v)}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--particles", type=int, nargs="+", default=[20000, 100000])
+    ap.add_argument("--particles", type=int, nargs="+", default=[20000])
     ap.add_argument("--steps", type=int, default=10000)
+    ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--threads", type=int, default=2)
     args = ap.parse_args()
+    if args.rounds < 1:
+        raise SystemExit(f"--rounds must be >= 1, got {args.rounds}")
     for n in args.particles:
-        lig = run_liggghts(n, args.steps)
-        ours = run_ours(n, args.steps, args.threads)
+        rounds = []
+        for r in range(args.rounds):
+            rounds.append(one_round(n, args.steps, args.threads, liggghts_first=(r % 2 == 0)))
+            last = rounds[-1]
+            print(f"N={n} round {r + 1}: LIGGGHTS {last['liggghts']['particle_steps_per_second']:.3g}, "
+                  f"ours constant {last['ours_constant_rolling']['particle_steps_per_second']:.3g} "
+                  f"({last['ratio_constant']:.2f}x), spring "
+                  f"{last['ours_spring_rolling']['particle_steps_per_second']:.3g} "
+                  f"({last['ratio_spring']:.2f}x) particle-steps/s", flush=True)
         res = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
                "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
-               "load_average_1min": os.getloadavg()[0],
-               "liggghts": lig, "ours": ours,
-               "ratio_ours_over_liggghts": ours["particle_steps_per_second"] / lig["particle_steps_per_second"]}
+               "particles": n, "steps": args.steps, "threads": args.threads,
+               "ratio_constant_rolling": summary([r["ratio_constant"] for r in rounds]),
+               "ratio_spring_rolling": summary([r["ratio_spring"] for r in rounds]),
+               "rounds": rounds}
         path = os.path.join(HERE, "results", f"bed_{n}.json")
         with open(path + ".tmp", "w") as fh:
             json.dump(res, fh, indent=2)
         os.replace(path + ".tmp", path)
-        print(f"N={n}: LIGGGHTS {lig['particle_steps_per_second']:.3g}, ours "
-              f"{ours['particle_steps_per_second']:.3g} particle-steps/s, ratio "
-              f"{res['ratio_ours_over_liggghts']:.2f}; bytes/particle {ours['engine_bytes_per_particle']:.0f}")
+        c, sp = res["ratio_constant_rolling"], res["ratio_spring_rolling"]
+        print(f"N={n}: ours / LIGGGHTS, median over {args.rounds} rounds: {c['median']:.2f} "
+              f"({c['min']:.2f}-{c['max']:.2f}) like for like (constant-torque rolling), "
+              f"{sp['median']:.2f} ({sp['min']:.2f}-{sp['max']:.2f}) with our rolling spring; "
+              f"bytes/particle {rounds[-1]['ours_spring_rolling']['engine_bytes_per_particle']:.0f}")
 
 
 if __name__ == "__main__":

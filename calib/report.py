@@ -329,7 +329,7 @@ def write_report(study, url, out) -> str:
     w(f"<img src='{figs['frames']}' alt='filmed frame beside the best simulated frame'>")
     n_seeds = (best.user_attrs.get("n_seeds") or 1) if best is not None else 1
     if n_seeds > 1:
-        w("<p>The simulated frame is the best trial's first fill; the angle printed on it is that "
+        w("<p>The simulated frame is the best trial's first fill (its first flowing fill when the first one jammed); the angle printed on it is that "
           f"fill's alone. The achieved values below are the mean over the trial's {n_seeds} fills "
           "(seeds).</p>")
     w("<h2 id='targets'>Targets and achieved values (best trial)</h2><table>"

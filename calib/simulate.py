@@ -2,9 +2,11 @@
 
 :func:`simulate` runs, for one parameter set (a card),
 
-1. the hopper trial at the flow opening (``dem.hopper.run_hopper_trial``); if it does not flow,
-   the outcome is decided and nothing else runs (early stop: the hopper itself stops at 0.4 s
-   when nothing leaves it);
+1. the hopper trial at the flow opening (``dem.hopper.run_hopper_trial``); if it does not flow
+   and ``repeats`` > 1, more fills until a majority of ``repeats`` agrees (near the threshold a
+   fill of a few hundred grains jams by chance); if the majority does not flow, the outcome is
+   decided and nothing else runs (early stop: the hopper itself stops at 0.4 s when nothing
+   leaves it);
 2. a side-view frame of the final state rendered with the same camera as the video (its sidecar
    when it has one) and measured by the same vision pipeline (:func:`calib.measure_image`), so
    the pipeline's biases cancel; the geometric angle (from particle positions) is kept beside it;
@@ -178,17 +180,39 @@ def simulate(card, targets, cfg: SimConfig, frame_path: str | None = None) -> di
     times = {"fill_s": 0.0, "flow_run_s": 0.0, "noflow_run_s": 0.0, "render_vision_s": 0.0}
     first = _one_seed(card, targets, cfg, cfg.seed, frame_path, times)
     out = {"seeds": [first]}
-    decided = not first["flowed"]
+    if not first["flowed"] and cfg.repeats > 1:
+        _vote_on_flow(card, targets, cfg, frame_path, times, out["seeds"])
+    decided = not _majority_flowed(out["seeds"])
     if not decided and targets.no_flow_opening_m is not None:
         out.update(_noflow(card, targets, cfg, cfg.seed, times))
         decided = out["noflow_flowed"]
     ang = first.get("vision_deg")
     if not decided and cfg.repeats > 1 and ang is not None and \
             abs(ang - targets.repose_deg) <= cfg.repeat_within * targets.repose_tol_deg:
-        for k in range(1, cfg.repeats):
+        for k in range(len(out["seeds"]), cfg.repeats):
             out["seeds"].append(_one_seed(card, targets, cfg, cfg.seed + k, None, times))
     out["times"] = times
     return _combine(out)
+
+
+def _majority_flowed(seeds) -> bool:
+    n = len(seeds)
+    return sum(s["flowed"] for s in seeds) * 2 > n or (n == 1 and seeds[0]["flowed"])
+
+
+def _vote_on_flow(card, targets, cfg: SimConfig, frame_path, times, seeds) -> None:
+    """The first fill jammed: run more fills (seeds + 1, + 2, ...) until a majority of
+    ``cfg.repeats`` fills agrees. Near the jamming threshold the outcome of a few hundred grains is
+    itself random (at the demo's true values 1-2 of 8 quick fills jam, and which ones changes with
+    rounding-level differences), so one jammed fill must not reject a parameter set. The frame is
+    taken from the first fill that flows."""
+    need = cfg.repeats // 2 + 1
+    for k in range(1, cfg.repeats):
+        flowing = sum(s["flowed"] for s in seeds)
+        if flowing >= need or len(seeds) - flowing >= need:
+            return
+        seeds.append(_one_seed(card, targets, cfg, cfg.seed + k, frame_path if not flowing else None,
+                               times))
 
 
 def _mean(vals):
@@ -199,8 +223,7 @@ def _mean(vals):
 def _combine(out) -> dict:
     seeds = out.pop("seeds")
     n = len(seeds)
-    flowed = sum(s["flowed"] for s in seeds) * 2 > n or (n == 1 and seeds[0]["flowed"])
-    rec = {"n_seeds": n, "flowed": bool(flowed),
+    rec = {"n_seeds": n, "flowed": _majority_flowed(seeds),
            "discharged_fraction": _mean([s["discharged_fraction"] for s in seeds]),
            "vision_deg": _mean([s.get("vision_deg") for s in seeds]),
            "geometric_deg": _mean([s.get("geometric_deg") for s in seeds]),

@@ -16,6 +16,23 @@ if "NUMBA_THREADING_LAYER" not in _os.environ and "NUMBA_THREADING_LAYER_PRIORIT
 
 
 
+def source_digest(package_dir: str | None = None) -> str:
+    """Hash (16 hex digits) of every ``dem/*.py``: names the version of the engine's source."""
+    import hashlib
+
+    here = package_dir or _os.path.dirname(_os.path.abspath(__file__))
+    digest = hashlib.sha1()
+    for name in sorted(n for n in _os.listdir(here) if n.endswith(".py")):
+        with open(_os.path.join(here, name), "rb") as f:
+            digest.update(name.encode() + b"\0" + f.read())
+    return digest.hexdigest()[:16]
+
+
+#: the engine source's hash; results cached on disk (compiled kernels, hopper fills) are keyed on
+#: it, so no cache made by another version of the engine is ever reused
+SOURCE_DIGEST = source_digest()
+
+
 def _kernel_cache_dir(package_dir: str | None = None) -> str:
     """Numba's on-disk cache, one folder per version of this package's source.
 
@@ -24,16 +41,10 @@ def _kernel_cache_dir(package_dir: str | None = None) -> str:
     module changed. A folder named by the hash of every ``dem/*.py`` makes any source change
     compile afresh. Inside ``NUMBA_CACHE_DIR`` when the user set one, else
     ``~/.cache/regolith-anchor/numba``."""
-    import hashlib
-
-    here = package_dir or _os.path.dirname(_os.path.abspath(__file__))
-    digest = hashlib.sha1()
-    for name in sorted(n for n in _os.listdir(here) if n.endswith(".py")):
-        with open(_os.path.join(here, name), "rb") as f:
-            digest.update(name.encode() + b"\0" + f.read())
+    digest = SOURCE_DIGEST if package_dir is None else source_digest(package_dir)
     base = _os.environ.get("NUMBA_CACHE_DIR") or _os.path.join(
         _os.path.expanduser("~"), ".cache", "regolith-anchor", "numba")
-    return _os.path.join(base, "dem-" + digest.hexdigest()[:16])
+    return _os.path.join(base, "dem-" + digest)
 
 
 _numba.config.CACHE_DIR = _kernel_cache_dir()

@@ -1,9 +1,10 @@
 """Throughput benchmark: the settled bed of ``../shared/reference/liggghts/in.bed``.
 
 Same system as the LIGGGHTS input: N spheres of radius 1 mm, 2500 kg/m3, in a 10 x 10 cm box
-(0.12 m tall), Hertz-Mindlin (E 5 MPa, nu 0.3, e 0.3, mu 0.5) with tangential history and rolling
-resistance mu_r = 0.1 (ours is the elastic-plastic spring model; LIGGGHTS's input uses the
-constant-torque ``cdt`` model), dt 5e-6 s, gravity -z. Particles start at rest at random sites,
+(0.12 m tall), Hertz-Mindlin (E 5 MPa, nu 0.3, e 0.3, mu 0.5) with tangential history, rolling
+resistance mu_r = 0.1 between particles (by default the constant-torque model, as the input's
+``rolling_friction cdt``; ``rolling_model="spring"`` times our default elastic-plastic spring
+instead) and none on the walls (the input's ``wall/gran`` has none), dt 5e-6 s, gravity -z. Particles start at rest at random sites,
 are settled for ``settle_steps`` steps, then ``steps`` steps are timed. Numba compilation happens
 in a short warm-up run before anything is timed and is reported separately.
 """
@@ -26,15 +27,16 @@ RADIUS = 0.001    # m
 SKIN = 0.0005     # m, Verlet skin: the LIGGGHTS input's `neighbor 0.0005 bin` (like for like)
 
 
-def build_bed(n: int, seed: int = 1, threads: int | None = None, skin: float | None = None) -> Simulation:
+def build_bed(n: int, seed: int = 1, threads: int | None = None, skin: float | None = None,
+              rolling_model: str = "constant") -> Simulation:
     sim = Simulation((-BOX_HALF, -BOX_HALF, 0.0), (BOX_HALF, BOX_HALF, BOX_HEIGHT), dt=5e-6,
                      record_every=1000, seed=seed, threads=threads,
                      skin=skin if skin is not None else SKIN)
     grain = sim.add_material(Material("grain", density=2500.0, youngs=5e6, poisson=0.3))
     wall = sim.add_material(Material("wall", rigid=True))
-    law = ContactLaw("hertz", restitution=0.3, friction=0.5, rolling_friction=0.1)
-    sim.set_contact(grain, grain, law)
-    sim.set_contact(grain, wall, law)
+    sim.set_contact(grain, grain, ContactLaw("hertz", restitution=0.3, friction=0.5,
+                                             rolling_friction=0.1, rolling_model=rolling_model))
+    sim.set_contact(grain, wall, ContactLaw("hertz", restitution=0.3, friction=0.5))
     add_bin_walls(sim, 2.0 * BOX_HALF, 2.0 * BOX_HALF, wall)  # floor + four side planes
     x = lattice_positions(n, (-BOX_HALF, -BOX_HALF, 0.0), (BOX_HALF, BOX_HALF, BOX_HEIGHT),
                           RADIUS, sim.rng, gap=0.02, bottom_first=False)
@@ -53,12 +55,13 @@ def engine_bytes(sim: Simulation) -> int:
 
 
 def run_bed_benchmark(n: int, steps: int, settle_steps: int = 30000, seed: int = 1,
-                      threads: int | None = None, progress: bool = False) -> dict:
+                      threads: int | None = None, progress: bool = False,
+                      rolling_model: str = "constant") -> dict:
     if n < 1 or steps < 1 or settle_steps < 0:
         raise ValueError("particles and steps must be >= 1, settle_steps >= 0")
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     t0 = time.perf_counter()
-    sim = build_bed(n, seed, threads)
+    sim = build_bed(n, seed, threads, rolling_model=rolling_model)
     sim.run(steps=10)  # compiles (or loads the cache) before anything is timed
     compile_s = time.perf_counter() - t0
     t1 = time.perf_counter()
@@ -78,6 +81,7 @@ def run_bed_benchmark(n: int, steps: int, settle_steps: int = 30000, seed: int =
         "seconds": seconds,
         "particle_steps_per_second": sim.n_particles * steps / seconds,
         "threads": sim._thread_count(),
+        "rolling_model": rolling_model,
         "numba_threading_layer": numba.threading_layer(),
         "compile_and_setup_s": compile_s,
         "settle_s": settle_s,

@@ -12,6 +12,9 @@ def _add_bench(sub):
     p.add_argument("--settle-steps", type=int, default=30000)
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--rolling-model", choices=["constant", "spring"], default="constant",
+                   help="particle-particle rolling resistance: constant = LIGGGHTS cdt as in in.bed "
+                        "(default, like for like); spring = our default model (epsd2 type)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_bench)
 
@@ -23,7 +26,7 @@ def _cmd_bench(args) -> int:
     if args.steps < 1:
         raise ValueError(f"--steps must be >= 1, got {args.steps}")
     res = run_bed_benchmark(args.particles, args.steps, args.settle_steps, args.seed, args.threads,
-                            progress=not args.json)
+                            progress=not args.json, rolling_model=args.rolling_model)
     if args.json:
         print(json.dumps(res, indent=2))
     else:

@@ -14,8 +14,9 @@ Sub-models, each a few lines below:
 * tangential: spring history xi kept in the current tangent plane (projected and rescaled to its
   old length each step), ``Ft = -kt xi - ct v_t`` with kt = ks (linear) or 8 G* sqrt(R* delta)
   (Mindlin no-slip); Coulomb cap |Ft| <= mu * max(Fn, 0), on which xi is rescaled (slip);
-* rolling resistance (elastic-plastic spring, PFC rrlinear / LIGGGHTS epsd2): moment history
-  M_r += -k_r w_t dt with k_r = kt R*^2, capped at mu_r R* Fn_elastic;
+* rolling resistance, elastic-plastic spring (PFC rrlinear / LIGGGHTS epsd2): moment history
+  M_r += -k_r w_t dt with k_r = kt R*^2, capped at mu_r R* Fn_elastic; or constant directional
+  torque (LIGGGHTS cdt): M_r = -mu_r R* Fn_elastic w_t / |w_t|, no history;
 * SJKR cohesion: an attraction ``k_coh pi R* delta`` on every contact (re-forms on every contact);
 * contact bond (linear model): while intact the normal spring also carries tension about the
   installation overlap ``ref`` (<= 0 for bonds installed across a small gap), the shear spring has
@@ -29,7 +30,8 @@ import math
 from numba import njit
 
 from .materials import (COL_BOND_SHEAR, COL_BOND_TENSILE, COL_COHESION, COL_DAMP, COL_KN, COL_KS,
-                        COL_MODEL, COL_MU, COL_MU_ROLL, COL_TANGENTIAL_DAMP_RATIO, MODEL_LINEAR)
+                        COL_MODEL, COL_MU, COL_MU_ROLL, COL_ROLL_MODEL, COL_TANGENTIAL_DAMP_RATIO,
+                        MODEL_LINEAR, ROLL_CONSTANT)
 
 BOND_NONE = 0
 BOND_INTACT = 1
@@ -156,7 +158,18 @@ def contact_force(table, mi, mj, delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, r_ef
     mry = 0.0
     mrz = 0.0
     mu_r = table[mi, mj, COL_MU_ROLL]
-    if mu_r > 0.0:
+    if mu_r > 0.0 and table[mi, mj, COL_ROLL_MODEL] == ROLL_CONSTANT:
+        wn = wx * nx + wy * ny + wz * nz
+        wtx = wx - wn * nx
+        wty = wy - wn * ny
+        wtz = wz - wn * nz
+        wt = math.sqrt(wtx * wtx + wty * wty + wtz * wtz)
+        if wt > 0.0:
+            f = -mu_r * r_eff * (fn_el if fn_el > 0.0 else 0.0) / wt
+            mrx = f * wtx
+            mry = f * wty
+            mrz = f * wtz
+    elif mu_r > 0.0:
         mrx, mry, mrz = _project_history(hist, p, 3, nx, ny, nz)
         wn = wx * nx + wy * ny + wz * nz
         kr = kt * r_eff * r_eff

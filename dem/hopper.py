@@ -80,7 +80,7 @@ QUICK_RADIUS_FACTOR = 2.0   #: quick scale: radii x this factor
 SCALES = ("paper", "quick")
 FILL_LAW = dict(kn=1e4, ks=1e4, restitution=0.3, friction=0.5)
 FILL_WALL_FRICTION = 0.3
-FILL_VERSION = 4            #: bump when the fill procedure changes (invalidates the cache)
+FILL_VERSION = 5            #: bump when the fill procedure changes (invalidates the cache)
 
 
 # ----------------------------------------------------------------------------- geometry
@@ -214,9 +214,11 @@ def cache_dir() -> str:
 
 
 def _fill_key(card, opening_m, scale, seed, fill_params) -> str:
+    from . import SOURCE_DIGEST  # a fill made by another engine version is not this one's fill
+
     blob = json.dumps({"particles": card.particle_set_key(), "opening_m": float(opening_m),
                        "scale": scale, "seed": int(seed), "fill": fill_params,
-                       "version": FILL_VERSION}, sort_keys=True)
+                       "version": FILL_VERSION, "engine": SOURCE_DIGEST}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:20]
 
 

@@ -16,7 +16,7 @@ from contextlib import contextmanager
 
 import numpy as np
 
-CHECKPOINT_FORMAT = "dem-checkpoint-1"
+CHECKPOINT_FORMAT = "dem-checkpoint-2"  #: bump when the saved state changes (2: rolling_model)
 
 
 @contextmanager
@@ -108,8 +108,11 @@ def load_checkpoint(path: str):
             blob = pickle.load(fh)
         except Exception as exc:  # corrupt or foreign file
             raise ValueError(f"{path!r} is not a dem checkpoint ({exc.__class__.__name__})") from None
-    if not isinstance(blob, dict) or blob.get("format") != CHECKPOINT_FORMAT:
+    if not isinstance(blob, dict) or not str(blob.get("format", "")).startswith("dem-checkpoint"):
         raise ValueError(f"{path!r} is not a {CHECKPOINT_FORMAT} file")
+    if blob["format"] != CHECKPOINT_FORMAT:
+        raise ValueError(f"{path!r} was written by another engine version ({blob['format']}, this "
+                         f"one reads {CHECKPOINT_FORMAT}): delete it and run again")
     sim = Simulation.__new__(Simulation)
     sim.__dict__.update(blob["state"])
     if hasattr(sim, "pair_i"):

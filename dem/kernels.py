@@ -31,13 +31,7 @@ PAIR_OUT_COLS = 6
 #: cand_out columns: force on the wall (0:3), torque on the wall's tool about its reference (3:6)
 
 
-#: floating-point freedoms of the force kernels: fused multiply-add, reciprocal for division, no
-#: signed zeros (6 % faster pair kernel on the 20k bed). NaN and infinity stay IEEE (``nnan``,
-#: ``ninf`` would let the compiler drop the checks that stop a run on them).
-FASTMATH = {"contract", "arcp", "nsz"}
-
-
-@njit(cache=True, parallel=True, fastmath=FASTMATH)
+@njit(cache=True, parallel=True)
 def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_state, bond_ref,
                 table, dt, out, jslot, active, gravity, force, torque, blocks):
     """Gravity plus i's side of every listed pair into ``force[i]``/``torque[i]``; the reaction
@@ -56,9 +50,19 @@ def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_st
             yi = pos[i, 1]
             zi = pos[i, 2]
             ri = rad[i]
-            fx = mass[i] * gravity[0]
-            fy = mass[i] * gravity[1]
-            fz = mass[i] * gravity[2]
+            mi = mass[i]
+            mati = mat[i]
+            # i's velocities in locals: the stores below could alias them for all the compiler
+            # knows, which would reload them for every pair
+            vix = vel[i, 0]
+            viy = vel[i, 1]
+            viz = vel[i, 2]
+            wix = omg[i, 0]
+            wiy = omg[i, 1]
+            wiz = omg[i, 2]
+            fx = mi * gravity[0]
+            fy = mi * gravity[1]
+            fz = mi * gravity[2]
             tx = 0.0
             ty = 0.0
             tz = 0.0
@@ -88,22 +92,22 @@ def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_st
                 li = ri - 0.5 * delta
                 lj = rad[j] - 0.5 * delta
                 # omega x n for both particles; contact point is x_i - li n and x_j + lj n
-                cix = omg[i, 1] * nz - omg[i, 2] * ny
-                ciy = omg[i, 2] * nx - omg[i, 0] * nz
-                ciz = omg[i, 0] * ny - omg[i, 1] * nx
+                cix = wiy * nz - wiz * ny
+                ciy = wiz * nx - wix * nz
+                ciz = wix * ny - wiy * nx
                 cjx = omg[j, 1] * nz - omg[j, 2] * ny
                 cjy = omg[j, 2] * nx - omg[j, 0] * nz
                 cjz = omg[j, 0] * ny - omg[j, 1] * nx
-                vx = vel[i, 0] - li * cix - vel[j, 0] - lj * cjx
-                vy = vel[i, 1] - li * ciy - vel[j, 1] - lj * cjy
-                vz = vel[i, 2] - li * ciz - vel[j, 2] - lj * cjz
-                wx = omg[i, 0] - omg[j, 0]
-                wy = omg[i, 1] - omg[j, 1]
-                wz = omg[i, 2] - omg[j, 2]
+                vx = vix - li * cix - vel[j, 0] - lj * cjx
+                vy = viy - li * ciy - vel[j, 1] - lj * cjy
+                vz = viz - li * ciz - vel[j, 2] - lj * cjz
+                wx = wix - omg[j, 0]
+                wy = wiy - omg[j, 1]
+                wz = wiz - omg[j, 2]
                 r_eff = ri * rad[j] / rsum
-                m_eff = mass[i] * mass[j] / (mass[i] + mass[j])
+                m_eff = mi * mass[j] / (mi + mass[j])
                 fn, ftx, fty, ftz, mrx, mry, mrz, b = contact_force(
-                    table, mat[i], mat[j], delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, r_eff, m_eff,
+                    table, mati, mat[j], delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, r_eff, m_eff,
                     dt, hist, p, bond_state, bond_ref)
                 nbroken += b
                 cfx = fn * nx + ftx
@@ -160,7 +164,7 @@ def _mesh_duplicate(i, c, cand_start, cand_prim, ptypes, world, prim_group, prim
     return False
 
 
-@njit(cache=True, parallel=True, fastmath=FASTMATH)
+@njit(cache=True, parallel=True)
 def gather_forces(pos, vel, omg, rad, mass, mat, force, torque, local_damping, jstart,
                   pair_out, cand_start, cand_prim, cand_hist, cand_out, ptypes, world, prim_mat,
                   prim_owner, prim_group, prim_active, tool_x, tool_v, tool_w, table, dt,

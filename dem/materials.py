@@ -10,8 +10,11 @@ chooses the model:
   a rigid body contributes 0 to both sums.
 
 Common to both: restitution e in (0, 1] (normal dashpot, see :mod:`dem.damping`), Coulomb friction
-``friction`` >= 0, rolling resistance ``rolling_friction`` (mu_r >= 0, elastic-plastic spring
-k_r = k_s R*^2, moment capped at mu_r R* Fn), SJKR cohesion ``cohesion_energy_density`` (J/m3,
+``friction`` >= 0, rolling resistance ``rolling_friction`` (mu_r >= 0) of one of two kinds
+(``rolling_model``): ``"spring"`` (default; elastic-plastic spring, PFC rrlinear / LIGGGHTS epsd2,
+k_r = k_s R*^2, moment capped at mu_r R* Fn) or ``"constant"`` (constant directional torque,
+LIGGGHTS cdt: moment mu_r R* Fn against the relative rolling velocity, no history; it chatters
+where the rolling velocity reverses, so a pile at rest is better served by the spring), SJKR cohesion ``cohesion_energy_density`` (J/m3,
 attraction k_coh * pi * R* * overlap while in contact), and contact-bond strengths
 ``bond_tensile_N``/``bond_shear_N`` (N) used when bonds are installed (linear model only).
 
@@ -43,7 +46,12 @@ COL_BOND_TENSILE = 7  # N
 COL_BOND_SHEAR = 8    # N
 COL_DEFINED = 9     # 1 if a law was given
 COL_TANGENTIAL_DAMP_RATIO = 10  # hertz: ct / cn = sqrt(8 G* / (2 E*))
-N_COLS = 11
+COL_ROLL_MODEL = 11  # ROLL_SPRING or ROLL_CONSTANT
+N_COLS = 12
+
+ROLL_SPRING = 0
+ROLL_CONSTANT = 1
+ROLLING_MODELS = {"spring": ROLL_SPRING, "constant": ROLL_CONSTANT}
 
 
 @dataclass(frozen=True)
@@ -78,6 +86,7 @@ class ContactLaw:
     restitution: float = 0.5
     friction: float = 0.5
     rolling_friction: float = 0.0
+    rolling_model: str = "spring"
     cohesion_energy_density: float = 0.0
     bond_tensile_N: float = 0.0
     bond_shear_N: float = 0.0
@@ -93,6 +102,8 @@ class ContactLaw:
         require_range("restitution", self.restitution, 0.0, 1.0, True, False)
         require_nonnegative("friction", self.friction)
         require_nonnegative("rolling_friction", self.rolling_friction)
+        if self.rolling_model not in ROLLING_MODELS:
+            raise ValueError(f"rolling_model must be 'spring' or 'constant', got {self.rolling_model!r}")
         require_nonnegative("cohesion_energy_density", self.cohesion_energy_density, "J/m3")
         require_nonnegative("bond_tensile_N", self.bond_tensile_N, "N")
         require_nonnegative("bond_shear_N", self.bond_shear_N, "N")
@@ -128,6 +139,7 @@ def law_row(law: ContactLaw, a: Material, b: Material) -> np.ndarray:
         row[COL_TANGENTIAL_DAMP_RATIO] = math.sqrt(4.0 * row[COL_KS] / row[COL_KN])
     row[COL_MU] = law.friction
     row[COL_MU_ROLL] = law.rolling_friction
+    row[COL_ROLL_MODEL] = ROLLING_MODELS[law.rolling_model]
     row[COL_COHESION] = law.cohesion_energy_density
     row[COL_BOND_TENSILE] = law.bond_tensile_N
     row[COL_BOND_SHEAR] = law.bond_shear_N

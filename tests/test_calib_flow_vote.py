@@ -1,0 +1,42 @@
+"""A fill that jams by chance must not reject a parameter set: with repeats > 1 the flow outcome
+is the majority of up to ``repeats`` fills (calib.simulate), decided as early as possible."""
+import pytest
+
+from calib import simulate as sim_mod
+from calib.simulate import SimConfig
+from calib.targets import TargetSet as Targets
+
+
+def _fake_seed(outcomes, calls):
+    def one_seed(card, targets, cfg, seed, frame_path, times):
+        calls.append((seed, frame_path))
+        flowed = outcomes[seed]
+        return {"seed": seed, "flowed": flowed, "discharged_fraction": 1.0 if flowed else 0.0,
+                "vision_deg": 30.0 if flowed else None, "geometric_deg": 29.5 if flowed else None}
+    return one_seed
+
+
+@pytest.mark.parametrize("outcomes, seeds_run, flowed", [
+    ([False, True, True], [0, 1, 2], True),      # first fill jammed by chance: the majority flows
+    ([False, False, True], [0, 1], False),       # two jams of three: decided after two fills
+    ([False, True, False], [0, 1, 2], False),
+])
+def test_majority_of_fills_decides_the_flow(monkeypatch, outcomes, seeds_run, flowed):
+    calls = []
+    monkeypatch.setattr(sim_mod, "_one_seed", _fake_seed(outcomes, calls))
+    monkeypatch.setattr(sim_mod, "_noflow", lambda *a: {"noflow_flowed": True})  # stop after the vote
+    targets = Targets(repose_deg=30.0, no_flow_opening_m=0.013)
+    rec = sim_mod.simulate(None, targets, SimConfig(scale="quick", seed=0, repeats=3), "frame.png")
+    assert [c[0] for c in calls] == seeds_run
+    assert rec["flowed"] is flowed and rec["n_seeds"] == len(seeds_run)
+    # the frame goes to the first fill and, while none has flowed, to the next ones
+    first_flow = next((k for k, o in enumerate(outcomes[:len(seeds_run)]) if o), None)
+    for k, (_, frame) in enumerate(calls):
+        assert (frame == "frame.png") is (first_flow is None or k <= first_flow)
+
+
+def test_one_repeat_keeps_the_single_fill_verdict(monkeypatch):
+    calls = []
+    monkeypatch.setattr(sim_mod, "_one_seed", _fake_seed([False, True, True], calls))
+    rec = sim_mod.simulate(None, Targets(repose_deg=30.0), SimConfig(scale="quick", repeats=1), None)
+    assert rec["flowed"] is False and len(calls) == 1

@@ -158,32 +158,32 @@ def contact_force(table, mi, mj, delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, r_ef
     mry = 0.0
     mrz = 0.0
     mu_r = table[mi, mj, COL_MU_ROLL]
-    if mu_r > 0.0 and table[mi, mj, COL_ROLL_MODEL] == ROLL_CONSTANT:
+    if mu_r > 0.0:
+        # rolling part of the relative angular velocity (the twist about n is left out)
         wn = wx * nx + wy * ny + wz * nz
         wtx = wx - wn * nx
         wty = wy - wn * ny
         wtz = wz - wn * nz
-        wt = math.sqrt(wtx * wtx + wty * wty + wtz * wtz)
-        if wt > 0.0:
-            f = -mu_r * r_eff * (fn_el if fn_el > 0.0 else 0.0) / wt
-            mrx = f * wtx
-            mry = f * wty
-            mrz = f * wtz
-    elif mu_r > 0.0:
-        mrx, mry, mrz = _project_history(hist, p, 3, nx, ny, nz)
-        wn = wx * nx + wy * ny + wz * nz
-        kr = kt * r_eff * r_eff
-        mrx -= kr * (wx - wn * nx) * dt
-        mry -= kr * (wy - wn * ny) * dt
-        mrz -= kr * (wz - wn * nz) * dt
         mcap = mu_r * r_eff * (fn_el if fn_el > 0.0 else 0.0)
-        m2 = mrx * mrx + mry * mry + mrz * mrz
-        if m2 > mcap * mcap:
-            f = mcap / math.sqrt(m2)
-            mrx *= f
-            mry *= f
-            mrz *= f
-        hist[p, 3] = mrx
-        hist[p, 4] = mry
-        hist[p, 5] = mrz
+        if table[mi, mj, COL_ROLL_MODEL] == ROLL_CONSTANT:
+            wt = math.sqrt(wtx * wtx + wty * wty + wtz * wtz)
+            if wt > 0.0:
+                mrx = -mcap / wt * wtx
+                mry = -mcap / wt * wty
+                mrz = -mcap / wt * wtz
+        else:
+            mrx, mry, mrz = _project_history(hist, p, 3, nx, ny, nz)
+            kr = kt * r_eff * r_eff
+            mrx -= kr * wtx * dt
+            mry -= kr * wty * dt
+            mrz -= kr * wtz * dt
+            m2 = mrx * mrx + mry * mry + mrz * mrz
+            if m2 > mcap * mcap:
+                f = mcap / math.sqrt(m2)
+                mrx *= f
+                mry *= f
+                mrz *= f
+            hist[p, 3] = mrx
+            hist[p, 4] = mry
+            hist[p, 5] = mrz
     return fn, ftx, fty, ftz, mrx, mry, mrz, broke

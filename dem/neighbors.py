@@ -259,9 +259,9 @@ def balanced_blocks(cost, nblocks: int | None = None) -> np.ndarray:
     n = cost.shape[0]
     cum = np.concatenate(([0.0], np.cumsum(cost, dtype=np.float64)))
     cuts = np.searchsorted(cum, np.linspace(0.0, cum[-1], min(nblocks, max(n, 1)) + 1), side="left")
-    cuts = np.clip(cuts, 0, n).astype(np.int64)
+    cuts = np.clip(cuts, 0, n).astype(np.int64)  # non-decreasing: searchsorted of rising values
     cuts[0], cuts[-1] = 0, n
-    return np.maximum.accumulate(cuts)
+    return cuts
 
 
 def pair_and_gather_blocks(pos, rad, pair_start, pair_j, jstart, cand_start):

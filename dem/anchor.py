@@ -17,6 +17,16 @@ depth 30 mm, drag 80 mm, all speeds 0.2 m/s. Orientation: rotation of the tool b
 ``orientation_deg`` about +y (horizontal, perpendicular to the drag); +10 deg tilts the rods'
 tops forward (towards +x, the drag direction), so the tips trail.
 
+Active zone (``zone_margin_m``, default None = the whole bed): simulate only the particles
+within that horizontal distance of the tool's footprint, behind a shell of fixed particles
+(:mod:`dem.active_zone`). Experimental: with the seed card the forces are far from the whole bed's
+even at a margin of one insertion depth (``studies/anchor_zone``).
+
+Interruption: every ``checkpoint_every_s`` simulated seconds (default 0.05 s) the run saves
+``OUT/anchor.ckpt``; the same command run again resumes from it (bitwise the same result as an
+uninterrupted run; refused if the bed, card, tool or configuration differ) and deletes it at the
+end. With ``--video`` there are no checkpoints (a film cannot be resumed).
+
 Signs (forces of the soil on the tool, interval-averaged over the steps between samples):
 ``holding_N`` = -F_x (positive when the soil resists the drag); ``perpendicular_N`` = +F_z
 (positive when the soil pushes the tool up, out of the regolith, i.e. the insertion resistance
@@ -26,17 +36,20 @@ over the retract phase.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
+import sys
 import time
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from .active_zone import split_zone, tool_footprint
 from .bin_fill import Bed, build_bed_simulation, height_map, load_bed
 from .card import Card, load_card
-from .io import atomic_open, write_csv, write_text
+from .io import atomic_open, load_checkpoint, write_csv, write_text
 from .kinematics import PrescribedMotion
 from .tool_spec import ToolSpec, load_tool_spec
 
@@ -54,6 +67,8 @@ class AnchorConfig:
     sample_hz: float = 1000.0
     dt_fraction: float = 0.25
     start_x_m: float | None = None
+    zone_margin_m: float | None = None
+    checkpoint_every_s: float = 0.05
 
     def validate(self) -> None:
         for name in ("depth_m", "drag_m", "insert_speed_m_s", "drag_speed_m_s",
@@ -61,7 +76,7 @@ class AnchorConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"anchor {name} must be a finite number > 0, got {v!r}")
-        for name in ("clearance_m", "hold_s"):
+        for name in ("clearance_m", "hold_s", "checkpoint_every_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"anchor {name} must be a finite number >= 0, got {v!r}")
@@ -69,6 +84,10 @@ class AnchorConfig:
             raise ValueError(f"orientation must be in [-45, 45] deg, got {self.orientation_deg}")
         if self.dt_fraction > 1:
             raise ValueError(f"anchor dt_fraction must be in (0, 1], got {self.dt_fraction}")
+        m = self.zone_margin_m
+        if m is not None and not (isinstance(m, (int, float)) and math.isfinite(m) and m >= 0):
+            raise ValueError(f"anchor zone_margin_m must be a finite number >= 0 m (or None for "
+                             f"the whole bed), got {m!r}")
 
 
 def paper_config(**kw) -> AnchorConfig:
@@ -169,10 +188,41 @@ def _video_recorder(path, bed: Bed | None = None):
     return render.VideoRecorder(path, camera, 30, 1.0 / 30)
 
 
+def _run_identity(bed: Bed, card: Card, spec: ToolSpec, cfg: AnchorConfig) -> dict:
+    """What a checkpoint must match to be resumed: the bed's particles, the card, tool and motion."""
+    cfg_d = asdict(cfg)
+    cfg_d.pop("checkpoint_every_s")
+    return {"bed": hashlib.sha256(bed.pos.tobytes() + bed.rad.tobytes()).hexdigest(),
+            "card": json.dumps(card.data, sort_keys=True), "tool": json.dumps(spec.data, sort_keys=True),
+            "config": json.dumps(cfg_d, sort_keys=True)}
+
+
+def _new_anchor_sim(bed: Bed, card: Card, spec: ToolSpec, cfg: AnchorConfig, motion, t_end: float,
+                    threads):
+    """The simulation at t = 0 (bonds installed, tool added) and the zone split (or None)."""
+    zone = None
+    subset = fixed = None
+    if cfg.zone_margin_m is not None:
+        zone = split_zone(bed.pos, bed.rad, tool_footprint(spec.parts, motion, t_end), cfg.zone_margin_m)
+        subset, fixed = zone.simulated, zone.shell
+    sim, ids, bonds = build_bed_simulation(bed, card, dt_fraction=cfg.dt_fraction, threads=threads,
+                                           z_top=bed.height + 0.15, subset=subset, fixed=fixed)
+    sim.record_every = max(1, int(math.floor(1.0 / (cfg.sample_hz * sim.dt))))
+    t = sim.add_tool("anchor", motion)
+    spec.install(sim, t, ids["tool"])
+    sim.prepare()
+    sim.anchor_bonds_installed = int(bonds)
+    sim.anchor_particles = sim.n_particles
+    sim.anchor_zone = zone
+    return sim
+
+
 def run_anchor(out_dir: str, bed: Bed | str, card: Card | None = None, tool: ToolSpec | str = "three_rod",
                cfg: AnchorConfig | None = None, threads: int | None = None, progress: bool = True,
-               video: bool = False, plots: bool = True) -> dict:
-    """Run the anchor test; write forces.csv, summary.json, surface.npz/png, forces.png."""
+               video: bool = False, plots: bool = True, log=None) -> dict:
+    """Run the anchor test (resumable, see the module docstring); write forces.csv,
+    summary.json, surface.npz/png, forces.png."""
+    log = log or (lambda msg: sys.stderr.write(msg + "\n"))
     card = card if card is not None else load_card(None)
     cfg = cfg if cfg is not None else AnchorConfig()
     cfg.validate()
@@ -191,17 +241,44 @@ def run_anchor(out_dir: str, bed: Bed | str, card: Card | None = None, tool: Too
     if cfg.depth_m >= surface_z:
         raise ValueError(f"depth {cfg.depth_m} m must be less than the bed depth {surface_z:.4f} m")
     motion, bounds = anchor_motion(cfg, surface_z, start_x)
-    # dt first (needs the particles), then the record interval for >= sample_hz
-    sim, ids, bonds = build_bed_simulation(bed, card, dt_fraction=cfg.dt_fraction, threads=threads,
-                                           z_top=bed.height + 0.15)
-    sim.record_every = max(1, int(math.floor(1.0 / (cfg.sample_hz * sim.dt))))
-    t = sim.add_tool("anchor", motion)
-    spec.install(sim, t, ids["tool"])
-    sim.prepare()
+    ckpt = os.path.join(out_dir, "anchor.ckpt")
+    identity = _run_identity(bed, card, spec, cfg)
+    if os.path.exists(ckpt) and not video:
+        sim = load_checkpoint(ckpt)
+        if getattr(sim, "anchor_identity", None) != identity:
+            raise ValueError(f"checkpoint {ckpt!r} belongs to another anchor run (bed, card, tool or "
+                             f"configuration differ); delete it or choose another --out")
+        log(f"resuming {ckpt} at t = {sim.time:.4f} s")
+        if threads is not None:
+            sim.threads = threads
+    else:
+        sim = _new_anchor_sim(bed, card, spec, cfg, motion, bounds[3], threads)
+        sim.anchor_identity = identity
+    zone = sim.anchor_zone
     setup_s = time.perf_counter() - t_wall0
-    n0 = sim.n_particles
+    n0 = sim.anchor_particles
+    n_now = sim.n_particles
+    total_steps = int(round(bounds[3] / sim.dt))
+    every = total_steps if (video or cfg.checkpoint_every_s == 0) else \
+        max(1, int(round(cfg.checkpoint_every_s / sim.dt / sim.record_every))) * sim.record_every
+    step0 = sim.step
+    os.makedirs(out_dir, exist_ok=True)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=total_steps, initial=step0, unit="step", desc="anchor", mininterval=1.0)
     t_run = time.perf_counter()
-    sim.run(duration=bounds[3], progress=progress, callback=recorder)
+    try:
+        while sim.step < total_steps:
+            n = min(every, total_steps - sim.step)
+            sim.run(steps=n, callback=recorder)
+            if bar is not None:
+                bar.update(n)
+            if sim.step < total_steps and every < total_steps:
+                sim.save_checkpoint(ckpt)
+    finally:
+        if bar is not None:
+            bar.close()
     run_s = time.perf_counter() - t_run
     if recorder is not None and hasattr(recorder, "close"):
         recorder.close()
@@ -217,23 +294,32 @@ def run_anchor(out_dir: str, bed: Bed | str, card: Card | None = None, tool: Too
     frame["drag_distance_m"] = np.clip(ts["anchor_xx_m"] - start_x, 0.0, None)
     frame["phase"] = _phase(frame.t_s.to_numpy(), bounds)
     frame["bonds_intact"] = ts["bonds_intact"]
-    os.makedirs(out_dir, exist_ok=True)
     write_csv(os.path.join(out_dir, "forces.csv"), frame)
-    hm1 = height_map(sim.pos, sim.rad, bed.length, bed.width)[0]
+    pos1, rad1 = sim.pos, sim.rad
+    if zone is not None:
+        left_out = ~zone.simulated
+        pos1 = np.concatenate([bed.pos[left_out], pos1])
+        rad1 = np.concatenate([bed.rad[left_out], rad1])
+    hm1 = height_map(pos1, rad1, bed.length, bed.width)[0]
     with atomic_open(os.path.join(out_dir, "surface.npz"), "wb") as fh:
         np.savez(fh, before_m=hm0, after_m=hm1, x_m=xc, y_m=yc)
     summary = summarize(frame, cfg)
     summary.update({
         "tool": spec.name, "config": asdict(cfg), "surface_z_m": surface_z,
-        "phase_end_times_s": list(bounds), "particles": n0, "particles_lost": int(n0 - sim.n_particles),
-        "bonds_installed": int(bonds), "bonds_intact_end": int(sim.bonds_intact),
+        "phase_end_times_s": list(bounds), "particles": n0, "bed_particles": int(bed.rad.size),
+        "zone": zone.counts() if zone is not None else None,
+        "particles_lost": int(n0 - sim.n_particles),
+        "bonds_installed": sim.anchor_bonds_installed, "bonds_intact_end": int(sim.bonds_intact),
         "dt_s": float(sim.dt), "dt_limit_s": float(sim.dt_limit), "record_every": sim.record_every,
         "sample_hz": 1.0 / (sim.record_every * sim.dt), "steps": int(sim.step),
+        "steps_this_session": int(sim.step - step0), "resumed_from_step": int(step0),
         "setup_s": setup_s, "run_wall_s": run_s,
-        "particle_steps_per_s": n0 * sim.step / max(run_s, 1e-9),
+        "particle_steps_per_s": n_now * (sim.step - step0) / max(run_s, 1e-9),
         "card": card.name,
     })
     write_text(os.path.join(out_dir, "summary.json"), json.dumps(summary, indent=2) + "\n")
     if plots:
         _plots(out_dir, frame, (hm0, hm1, xc, yc), bounds)
+    if os.path.exists(ckpt):
+        os.unlink(ckpt)
     return summary

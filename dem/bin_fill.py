@@ -392,9 +392,18 @@ def height_map(pos, rad, length, width, cell=None):
 
 def build_bed_simulation(bed: Bed, card: Card, dt: float | None = None, dt_fraction: float = 0.25,
                          record_every: int = 100, seed: int = 0, threads: int | None = None,
-                         z_top: float | None = None, margin: float = 0.01):
+                         z_top: float | None = None, margin: float = 0.01, subset=None, fixed=None):
     """A Simulation holding the bed in its bin with the card's (possibly new) contact
-    properties; bonds are installed with the card's gap tolerance. Returns (sim, ids, bonds)."""
+    properties; bonds are installed with the card's gap tolerance. Returns (sim, ids, bonds).
+
+    ``subset`` (bool mask over the bed's particles, default all) chooses the particles to load;
+    ``fixed`` (bool mask over the bed, default none) marks loaded ones as fixed spheres (see
+    :mod:`dem.active_zone`). The time step does not depend on either (it follows the card)."""
+    n_bed = bed.rad.size
+    subset = np.ones(n_bed, dtype=bool) if subset is None else np.asarray(subset, dtype=bool)
+    fixed = np.zeros(n_bed, dtype=bool) if fixed is None else np.asarray(fixed, dtype=bool)
+    if subset.shape != (n_bed,) or fixed.shape != (n_bed,):
+        raise ValueError(f"subset and fixed must be boolean masks over the bed's {n_bed} particles")
     z_top = z_top if z_top is not None else bed.height + 0.12
     lo = (-0.5 * bed.length - margin, -0.5 * bed.width - margin, -margin)
     hi = (0.5 * bed.length + margin, 0.5 * bed.width + margin, z_top)
@@ -402,10 +411,10 @@ def build_bed_simulation(bed: Bed, card: Card, dt: float | None = None, dt_fract
     ids = card.apply(sim)
     add_bin_walls(sim, bed.length, bed.width, ids["wall"])
     for ci, name in enumerate(bed.class_names):
-        sel = bed.class_index == ci
+        sel = (bed.class_index == ci) & subset
         if np.any(sel):
             sim.add_particles(bed.pos[sel], bed.rad[sel], ids[card.particle_class(name).name],
-                              check_overlap=False)
+                              check_overlap=False, fixed=fixed[sel])
     if dt is None and card.data["contact"]["model"] == "linear":
         _set_time_step(sim, FillSpec(dt_fraction=dt_fraction), card)
     sim.prepare()

@@ -77,6 +77,10 @@ def main(argv=None) -> int:
     except ValueError as exc:
         sys.stderr.write(f"dem {args.command}: error: {exc}\n")
         return 2
+    except KeyboardInterrupt:
+        sys.stderr.write(f"\ndem {args.command}: interrupted; finished results and the last "
+                         f"checkpoint are kept (fill and anchor: run the same command to resume)\n")
+        return 130
 
 
 if __name__ == "__main__":

@@ -162,6 +162,15 @@ def _add_anchor(sub):
     p.add_argument("--insert-speed", type=float, default=None, help="m/s")
     p.add_argument("--drag-speed", type=float, default=None, help="m/s")
     p.add_argument("--retract-speed", type=float, default=None, help="m/s")
+    p.add_argument("--zone-margin", type=float, default=None,
+                   help="EXPERIMENTAL: simulate only the particles within this horizontal "
+                        "distance (m) of the tool's path, behind a shell of fixed ones (default: "
+                        "the whole bed). With the seed card the forces are still +69 %% (mean "
+                        "holding) at one insertion depth: check it on your material "
+                        "(studies/anchor_zone) before trusting it")
+    p.add_argument("--checkpoint-every", type=float, default=None,
+                   help="simulated seconds between checkpoints OUT/anchor.ckpt (default 0.05; 0 = "
+                        "none); rerunning the command resumes")
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--video", action="store_true", help="write OUT/anchor.mp4 (needs dem.render)")
@@ -183,7 +192,8 @@ def _cmd_anchor(args) -> int:
     tool = load_tool_spec(args.tool)
     kw = {}
     for name, key in (("insert_speed", "insert_speed_m_s"), ("drag_speed", "drag_speed_m_s"),
-                      ("retract_speed", "retract_speed_m_s")):
+                      ("retract_speed", "retract_speed_m_s"), ("zone_margin", "zone_margin_m"),
+                      ("checkpoint_every", "checkpoint_every_s")):
         v = getattr(args, name)
         if v is not None:
             kw[key] = v

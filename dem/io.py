@@ -16,7 +16,7 @@ from contextlib import contextmanager
 
 import numpy as np
 
-CHECKPOINT_FORMAT = "dem-checkpoint-2"  #: bump when the saved state changes (2: rolling_model)
+CHECKPOINT_FORMAT = "dem-checkpoint-3"  #: bump when the saved state changes (2: rolling_model, 3: fixed)
 
 
 @contextmanager

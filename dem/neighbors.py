@@ -72,6 +72,18 @@ def _cell_coords(c, dims):
     return cx, cy, cz
 
 
+def drop_fixed_pairs(start, pair_j, fixed):
+    """The half pair list (start, pair_j) without the pairs of two fixed particles (which
+    never move, so their contact is never needed). Rows stay sorted."""
+    n = start.size - 1
+    pair_i = np.repeat(np.arange(n), np.diff(start))
+    keep = ~(fixed[pair_i] & fixed[pair_j])
+    counts = np.bincount(pair_i[keep], minlength=n)
+    new_start = np.zeros(n + 1, dtype=start.dtype)
+    np.cumsum(counts, out=new_start[1:])
+    return new_start, pair_j[keep]
+
+
 @njit(cache=True, parallel=True)
 def half_pair_list(pos, rad, skin, cell_of, cell_start, dims):
     """Pairs i < j with |x_i - x_j| < r_i + r_j + skin. Returns (start (n+1), pair_j).

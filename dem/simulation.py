@@ -29,8 +29,9 @@ from .kernels import PAIR_OUT_COLS, STATUS_NONFINITE, STATUS_REBUILD, advance, p
 from .kinematics import PrescribedMotion
 from .materials import (COL_DEFINED, COL_KN, COL_KS, COL_MODEL, MODEL_LINEAR, ContactLaw, Material,
                         pair_table, rayleigh_time)
-from .neighbors import (CellGrid, bin_particles, carry_pair_state, carry_wall_state, half_pair_list,
-                        pair_and_gather_blocks, transpose_pairs)
+from .neighbors import (CellGrid, bin_particles, carry_pair_state, carry_wall_state,
+                        drop_fixed_pairs, half_pair_list, pair_and_gather_blocks,
+                        transpose_pairs)
 from .walls import PrimitiveTable, wall_candidates
 
 #: default fraction of the stability limit used when no time step is given
@@ -99,6 +100,7 @@ class Simulation:
         self.mass = np.zeros(n)
         self.mat = np.zeros(n, dtype=np.int64)
         self.ids = np.zeros(n, dtype=np.int64)
+        self.fixed = np.zeros(n, dtype=bool)
         self.next_id = 0
         self.time = 0.0
         self.step = 0
@@ -126,8 +128,12 @@ class Simulation:
         self._ready = False
 
     def add_particles(self, positions, radii, material: int, velocities=None, omegas=None,
-                      check_overlap: bool = True) -> np.ndarray:
-        """Add spheres (positions (n,3) m, radii (n,) m). Returns their ids."""
+                      check_overlap: bool = True, fixed=False) -> np.ndarray:
+        """Add spheres (positions (n,3) m, radii (n,) m). Returns their ids.
+
+        ``fixed`` (bool, or one per particle): fixed spheres never move (zero inverse mass and
+        inertia, zero velocity); they touch the others with the particle-particle law of their
+        material (bonds included), and no contact is computed between two fixed spheres."""
         x = require_finite_array("positions", positions, (3,))
         r = np.broadcast_to(require_finite_array("radii", radii), (x.shape[0],)).astype(np.float64)
         if np.any(r <= 0):
@@ -139,6 +145,9 @@ class Simulation:
         w = np.zeros_like(x) if omegas is None else require_finite_array("omegas", omegas, (3,))
         if v.shape != x.shape or w.shape != x.shape:
             raise ValueError("velocities and omegas must match positions in shape")
+        fx = np.broadcast_to(np.asarray(fixed, dtype=bool), (x.shape[0],)).copy()
+        v = np.where(fx[:, None], 0.0, v)
+        w = np.where(fx[:, None], 0.0, w)
         if np.any(x < self.domain_lo) or np.any(x > self.domain_hi):
             raise ValueError("positions must lie inside the domain box [domain_lo, domain_hi]")
         k = x.shape[0]
@@ -153,6 +162,7 @@ class Simulation:
         self.mass = np.concatenate([self.mass, m.density * 4.0 / 3.0 * math.pi * r**3])
         self.mat = np.concatenate([self.mat, np.full(k, material, dtype=np.int64)])
         self.ids = np.concatenate([self.ids, ids])
+        self.fixed = np.concatenate([self.fixed, fx])
         self._ready = False
         self._forces_valid = False
         if check_overlap and self.n_particles > 1:
@@ -347,10 +357,13 @@ class Simulation:
 
     def _permute_particles(self, new_to_old: np.ndarray) -> None:
         """Reorder/drop the per-particle arrays (new index -> old index)."""
-        for name in ("pos", "vel", "omg", "force", "torque", "rad", "mass", "mat", "ids"):
+        for name in ("pos", "vel", "omg", "force", "torque", "rad", "mass", "mat", "ids", "fixed"):
             setattr(self, name, getattr(self, name)[new_to_old])
         self.inv_mass = 1.0 / self.mass
         self.inv_inertia = 1.0 / (0.4 * self.mass * self.rad**2)
+        if self.fixed.any():
+            self.inv_mass[self.fixed] = 0.0
+            self.inv_inertia[self.fixed] = 0.0
 
     def _rebuild(self, doomed=None) -> None:
         """Remove escaped (and ``doomed``) particles, sort spatially, rebuild pair and wall lists
@@ -369,6 +382,8 @@ class Simulation:
         cell_of = cell_of[order]
         slots = np.arange(n, dtype=np.int64)  # after the sort, cell c holds slots cell_start[c]...
         start, pj = half_pair_list(self.pos, self.rad, self.skin, cell_of, cell_start, g.dims)
+        if self.fixed.any():
+            start, pj = drop_fixed_pairs(start, pj, self.fixed)
         hist = np.zeros((pj.size, 6))
         state = np.zeros(pj.size if self.has_bonds else 0, dtype=np.int8)
         ref = np.zeros(pj.size if self.has_bonds else 0)

@@ -130,6 +130,67 @@ def test_single_rod_drag_albert_scaling(bed, tmp_path):
     assert ETA_BAND[0] < eta < ETA_BAND[1], eta
 
 
+def test_zone_run_agrees_with_the_whole_bed_and_a_tight_one_does_not(bed, three_rod_run, tmp_path):
+    """The zone mechanism: fixed shell, left-out particles, counts, merged height map. On this
+    5 cm wide test bin the rods' footprint spans the width (the bin walls already bound the soil
+    beside the rods), so only the ends of the bin are cut: a 15 mm zone keeps the drag forces of
+    the whole bed (measured: mean x1.03, peak x1.26; the peaks of this 1,300-grain bed move by up
+    to 30 % for any change). Control: a 5 mm zone (about one grain) squeezes the soil against the
+    rigid shell and the drag force shoots up (mean x2.6, peak x23). How far the zone must reach
+    in a wide bed is the subject of studies/anchor_zone (much further)."""
+    _, full, _ = three_rod_run
+    runs = {}
+    for margin in (0.015, 0.005):
+        out = tmp_path / f"zone{margin}"
+        runs[margin] = run_anchor(str(out), bed, card=_card(), tool="three_rod",
+                                  cfg=AnchorConfig(**CFG, zone_margin_m=margin), threads=1,
+                                  progress=False, plots=False)
+    s = runs[0.015]
+    z = s["zone"]
+    assert z["active"] + z["fixed_shell"] + z["excluded"] == s["bed_particles"] == full["particles"]
+    assert z["fixed_shell"] > 0 and z["excluded"] > 0
+    assert s["particles"] == z["active"] + z["fixed_shell"]
+    assert s["mean_holding_N"] == pytest.approx(full["mean_holding_N"], rel=0.2)
+    assert s["peak_holding_N"] == pytest.approx(full["peak_holding_N"], rel=0.5)
+    tight = runs[0.005]
+    assert tight["mean_holding_N"] > 1.5 * full["mean_holding_N"]
+    assert tight["peak_holding_N"] > 3.0 * full["peak_holding_N"]
+    m = np.load(tmp_path / "zone0.015" / "surface.npz")
+    assert np.all(np.isfinite(m["after_m"]) == np.isfinite(m["before_m"]))  # left-out columns kept
+
+
+def test_interrupted_anchor_run_resumes_bitwise(bed, tmp_path, monkeypatch):
+    cfg = dict(CFG, drag_m=0.01, hold_s=0.0, checkpoint_every_s=0.02)
+    ref = tmp_path / "ref"
+    run_anchor(str(ref), bed, card=_card(), cfg=AnchorConfig(**cfg), threads=1, progress=False,
+               plots=False)
+    out = tmp_path / "cut"
+    calls = {"n": 0}
+    original = Simulation.run
+
+    def interrupted(self, *a, **k):
+        calls["n"] += 1
+        if calls["n"] == 4:
+            raise KeyboardInterrupt
+        return original(self, *a, **k)
+
+    monkeypatch.setattr(Simulation, "run", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        run_anchor(str(out), bed, card=_card(), cfg=AnchorConfig(**cfg), threads=1,
+                   progress=False, plots=False)
+    monkeypatch.setattr(Simulation, "run", original)
+    assert (out / "anchor.ckpt").exists() and not (out / "forces.csv").exists()
+    with pytest.raises(ValueError, match="checkpoint"):
+        run_anchor(str(out), bed, card=_card(), cfg=AnchorConfig(**{**cfg, "drag_m": 0.02}),
+                   threads=1, progress=False, plots=False)
+    s = run_anchor(str(out), bed, card=_card(), cfg=AnchorConfig(**cfg), threads=2,
+                   progress=False, plots=False)
+    assert s["resumed_from_step"] > 0 and not (out / "anchor.ckpt").exists()
+    a = pd.read_csv(ref / "forces.csv")
+    b = pd.read_csv(out / "forces.csv")
+    pd.testing.assert_frame_equal(a, b, check_exact=True)
+
+
 @pytest.mark.parametrize("patch, field", [
     ({"primitives": [{"type": "cylinder", "base_m": [0, 0, 0], "axis": [0, 0, 1], "length_m": 0.08,
                       "diameter_m": -1}]}, "primitives[0].diameter_m"),
@@ -169,6 +230,8 @@ def test_builtin_tool_specs():
     (["anchor", "--tool", "no_such_tool", "--out", "o"], "tool spec"),
     (["anchor", "--bed", "missing.npz", "--out", "o"], "bed file"),
     (["anchor", "--drag-speed", "-1", "--out", "o"], "drag_speed"),
+    (["anchor", "--zone-margin", "-0.01", "--out", "o"], "zone_margin"),
+    (["anchor", "--checkpoint-every", "-1", "--out", "o"], "checkpoint_every"),
     (["anchor", "--orientation", "abc", "--out", "o"], "orientation"),
 ])
 def test_cli_bad_input_exit_2(args, word, tmp_path):

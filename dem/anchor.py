@@ -45,6 +45,7 @@ import time
 from dataclasses import asdict, dataclass
 
 import numpy as np
+import pandas as pd
 
 from .active_zone import split_zone, tool_footprint
 from .bin_fill import Bed, build_bed_simulation, height_map, load_bed
@@ -188,6 +189,25 @@ def _video_recorder(path, bed: Bed | None = None):
     return render.VideoRecorder(path, camera, 30, 1.0 / 30)
 
 
+def force_frame(sim, start_x: float, bounds) -> pd.DataFrame:
+    """The ``forces.csv`` table of an anchor simulation so far (also of one loaded from an
+    interrupted run's checkpoint): time, tool position, forces (N, signs as in the module
+    docstring), drag distance (m), phase, intact bonds."""
+    ts = sim.timeseries()
+    frame = ts[["t_s"]].copy()
+    frame["x_m"] = ts["anchor_xx_m"]
+    frame["z_m"] = ts["anchor_xz_m"]
+    frame["holding_N"] = -ts["anchor_Fx_mean_N"]
+    frame["perpendicular_N"] = ts["anchor_Fz_mean_N"]
+    frame["lateral_N"] = ts["anchor_Fy_mean_N"]
+    frame["holding_instant_N"] = -ts["anchor_Fx_N"]
+    frame["perpendicular_instant_N"] = ts["anchor_Fz_N"]
+    frame["drag_distance_m"] = np.clip(ts["anchor_xx_m"] - start_x, 0.0, None)
+    frame["phase"] = _phase(frame.t_s.to_numpy(), bounds)
+    frame["bonds_intact"] = ts["bonds_intact"]
+    return frame
+
+
 def _run_identity(bed: Bed, card: Card, spec: ToolSpec, cfg: AnchorConfig) -> dict:
     """What a checkpoint must match to be resumed: the bed's particles, the card, tool and motion."""
     cfg_d = asdict(cfg)
@@ -282,18 +302,7 @@ def run_anchor(out_dir: str, bed: Bed | str, card: Card | None = None, tool: Too
     run_s = time.perf_counter() - t_run
     if recorder is not None and hasattr(recorder, "close"):
         recorder.close()
-    ts = sim.timeseries()
-    frame = ts[["t_s"]].copy()
-    frame["x_m"] = ts["anchor_xx_m"]
-    frame["z_m"] = ts["anchor_xz_m"]
-    frame["holding_N"] = -ts["anchor_Fx_mean_N"]
-    frame["perpendicular_N"] = ts["anchor_Fz_mean_N"]
-    frame["lateral_N"] = ts["anchor_Fy_mean_N"]
-    frame["holding_instant_N"] = -ts["anchor_Fx_N"]
-    frame["perpendicular_instant_N"] = ts["anchor_Fz_N"]
-    frame["drag_distance_m"] = np.clip(ts["anchor_xx_m"] - start_x, 0.0, None)
-    frame["phase"] = _phase(frame.t_s.to_numpy(), bounds)
-    frame["bonds_intact"] = ts["bonds_intact"]
+    frame = force_frame(sim, start_x, bounds)
     write_csv(os.path.join(out_dir, "forces.csv"), frame)
     pos1, rad1 = sim.pos, sim.rad
     if zone is not None:

@@ -1,0 +1,50 @@
+"""Forces so far of an interrupted anchor run, read from its checkpoint (nothing is simulated).
+
+    python benchmarks/anchor_checkpoint_forces.py --out DIR --bed BED.npz [--csv forces_partial.csv]
+
+DIR is the ``dem anchor --out`` folder holding ``anchor.ckpt``; BED the bed the run started from
+(for the mean surface height, which fixes the motion). Prints JSON: the simulated time and step
+reached, the phase, and the summary figures over the part run so far (N, N/m); with ``--csv``
+writes the partial force table (the columns of ``forces.csv``).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+
+from dem.anchor import AnchorConfig, anchor_motion, force_frame, summarize  # noqa: E402
+from dem.bin_fill import height_map, load_bed  # noqa: E402
+from dem.io import load_checkpoint, write_csv  # noqa: E402
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--bed", required=True)
+    ap.add_argument("--csv", default=None)
+    a = ap.parse_args(argv)
+    sim = load_checkpoint(os.path.join(a.out, "anchor.ckpt"))
+    cfg = AnchorConfig(**json.loads(sim.anchor_identity["config"]))
+    bed = load_bed(a.bed)
+    surface_z = float(np.nanmean(height_map(bed.pos, bed.rad, bed.length, bed.width)[0]))
+    start_x = cfg.start_x_m if cfg.start_x_m is not None else -0.5 * cfg.drag_m
+    _, bounds = anchor_motion(cfg, surface_z, start_x)
+    frame = force_frame(sim, start_x, bounds)
+    if a.csv:
+        write_csv(a.csv, frame)
+    res = {"t_s": sim.time, "step": sim.step, "total_s": bounds[3],
+           "phase": str(frame.phase.iloc[-1]), "particles": sim.n_particles,
+           "drag_distance_m": float(frame.drag_distance_m.iloc[-1]),
+           "bonds_intact": int(sim.bonds_intact), **summarize(frame, cfg)}
+    print(json.dumps(res, indent=2))
+    return res
+
+
+if __name__ == "__main__":
+    main()

@@ -14,12 +14,10 @@ import json
 import os
 import sys
 
-import numpy as np
-
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from dem.anchor import AnchorConfig, anchor_motion, force_frame, summarize  # noqa: E402
-from dem.bin_fill import height_map, load_bed  # noqa: E402
+from dem.anchor import AnchorConfig, force_frame, plan_motion, summarize  # noqa: E402
+from dem.bin_fill import load_bed  # noqa: E402
 from dem.io import load_checkpoint, write_csv  # noqa: E402
 
 
@@ -31,10 +29,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     sim = load_checkpoint(os.path.join(a.out, "anchor.ckpt"))
     cfg = AnchorConfig(**json.loads(sim.anchor_identity["config"]))
-    bed = load_bed(a.bed)
-    surface_z = float(np.nanmean(height_map(bed.pos, bed.rad, bed.length, bed.width)[0]))
-    start_x = cfg.start_x_m if cfg.start_x_m is not None else -0.5 * cfg.drag_m
-    _, bounds = anchor_motion(cfg, surface_z, start_x)
+    start_x, _, _, bounds = plan_motion(load_bed(a.bed), cfg)
     frame = force_frame(sim, start_x, bounds)
     if a.csv:
         write_csv(a.csv, frame)

@@ -237,6 +237,43 @@ def _new_anchor_sim(bed: Bed, card: Card, spec: ToolSpec, cfg: AnchorConfig, mot
     return sim
 
 
+def plan_motion(bed: Bed, cfg: AnchorConfig, surface_map=None):
+    """(start_x m, mean surface z m, PrescribedMotion, phase end times s) of ``cfg`` on ``bed``;
+    ValueError if the drag does not fit in the bin or the depth exceeds the bed's.
+    ``surface_map``: the bed's height map, when already computed."""
+    start_x = cfg.start_x_m if cfg.start_x_m is not None else -0.5 * cfg.drag_m
+    if start_x - 0.01 < -0.5 * bed.length or start_x + cfg.drag_m + 0.01 > 0.5 * bed.length:
+        raise ValueError(f"drag {cfg.drag_m} m from x = {start_x} m does not fit in the "
+                         f"{bed.length} m long bin")
+    if surface_map is None:
+        surface_map = height_map(bed.pos, bed.rad, bed.length, bed.width)[0]
+    surface_z = float(np.nanmean(surface_map))
+    if cfg.depth_m >= surface_z:
+        raise ValueError(f"depth {cfg.depth_m} m must be less than the bed depth {surface_z:.4f} m")
+    motion, bounds = anchor_motion(cfg, surface_z, start_x)
+    return start_x, surface_z, motion, bounds
+
+
+def _run_with_checkpoints(sim, total_steps: int, every: int, ckpt: str, recorder, progress: bool):
+    """Advance ``sim`` to ``total_steps`` in chunks of ``every`` steps, saving ``ckpt`` after
+    each chunk but the last (none when ``every >= total_steps``); one progress bar throughout."""
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=total_steps, initial=sim.step, unit="step", desc="anchor", mininterval=1.0)
+    try:
+        while sim.step < total_steps:
+            n = min(every, total_steps - sim.step)
+            sim.run(steps=n, callback=recorder)
+            if bar is not None:
+                bar.update(n)
+            if sim.step < total_steps and every < total_steps:
+                sim.save_checkpoint(ckpt)
+    finally:
+        if bar is not None:
+            bar.close()
+
+
 def run_anchor(out_dir: str, bed: Bed | str, card: Card | None = None, tool: ToolSpec | str = "three_rod",
                cfg: AnchorConfig | None = None, threads: int | None = None, progress: bool = True,
                video: bool = False, plots: bool = True, log=None) -> dict:
@@ -251,16 +288,9 @@ def run_anchor(out_dir: str, bed: Bed | str, card: Card | None = None, tool: Too
         raise ValueError("the bed was filled with another particle set than the card")
     spec = load_tool_spec(tool) if isinstance(tool, str) else tool
     recorder = _video_recorder(os.path.join(out_dir, "anchor.mp4"), bed) if video else None
-    start_x = cfg.start_x_m if cfg.start_x_m is not None else -0.5 * cfg.drag_m
-    if start_x - 0.01 < -0.5 * bed.length or start_x + cfg.drag_m + 0.01 > 0.5 * bed.length:
-        raise ValueError(f"drag {cfg.drag_m} m from x = {start_x} m does not fit in the "
-                         f"{bed.length} m long bin")
     t_wall0 = time.perf_counter()
     hm0, xc, yc = height_map(bed.pos, bed.rad, bed.length, bed.width)
-    surface_z = float(np.nanmean(hm0))
-    if cfg.depth_m >= surface_z:
-        raise ValueError(f"depth {cfg.depth_m} m must be less than the bed depth {surface_z:.4f} m")
-    motion, bounds = anchor_motion(cfg, surface_z, start_x)
+    start_x, surface_z, motion, bounds = plan_motion(bed, cfg, hm0)
     ckpt = os.path.join(out_dir, "anchor.ckpt")
     identity = _run_identity(bed, card, spec, cfg)
     if os.path.exists(ckpt) and not video:
@@ -283,22 +313,8 @@ def run_anchor(out_dir: str, bed: Bed | str, card: Card | None = None, tool: Too
         max(1, int(round(cfg.checkpoint_every_s / sim.dt / sim.record_every))) * sim.record_every
     step0 = sim.step
     os.makedirs(out_dir, exist_ok=True)
-    bar = None
-    if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=total_steps, initial=step0, unit="step", desc="anchor", mininterval=1.0)
     t_run = time.perf_counter()
-    try:
-        while sim.step < total_steps:
-            n = min(every, total_steps - sim.step)
-            sim.run(steps=n, callback=recorder)
-            if bar is not None:
-                bar.update(n)
-            if sim.step < total_steps and every < total_steps:
-                sim.save_checkpoint(ckpt)
-    finally:
-        if bar is not None:
-            bar.close()
+    _run_with_checkpoints(sim, total_steps, every, ckpt, recorder, progress)
     run_s = time.perf_counter() - t_run
     if recorder is not None and hasattr(recorder, "close"):
         recorder.close()

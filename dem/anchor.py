@@ -36,7 +36,6 @@ over the retract phase.
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import os
@@ -212,7 +211,7 @@ def _run_identity(bed: Bed, card: Card, spec: ToolSpec, cfg: AnchorConfig) -> di
     """What a checkpoint must match to be resumed: the bed's particles, the card, tool and motion."""
     cfg_d = asdict(cfg)
     cfg_d.pop("checkpoint_every_s")
-    return {"bed": hashlib.sha256(bed.pos.tobytes() + bed.rad.tobytes()).hexdigest(),
+    return {"bed": bed.digest(),
             "card": json.dumps(card.data, sort_keys=True), "tool": json.dumps(spec.data, sort_keys=True),
             "config": json.dumps(cfg_d, sort_keys=True)}
 
@@ -232,6 +231,7 @@ def _new_anchor_sim(bed: Bed, card: Card, spec: ToolSpec, cfg: AnchorConfig, mot
     spec.install(sim, t, ids["tool"])
     sim.prepare()
     sim.anchor_bonds_installed = int(bonds)
+    sim.anchor_bed_histories = int(sim.bed_histories)
     sim.anchor_particles = sim.n_particles
     sim.anchor_zone = zone
     return sim
@@ -304,6 +304,10 @@ def run_anchor(out_dir: str, bed: Bed | str, card: Card | None = None, tool: Too
     else:
         sim = _new_anchor_sim(bed, card, spec, cfg, motion, bounds[3], threads)
         sim.anchor_identity = identity
+        if bed.contacts is None and sim.anchor_bonds_installed:
+            log(f"warning: the bed holds positions only (format dem-bed-1): its "
+                f"contacts start without friction springs and most bonds break in the first "
+                f"milliseconds; refill it with this version of dem fill")
     zone = sim.anchor_zone
     setup_s = time.perf_counter() - t_wall0
     n0 = sim.anchor_particles
@@ -335,6 +339,7 @@ def run_anchor(out_dir: str, bed: Bed | str, card: Card | None = None, tool: Too
         "zone": zone.counts() if zone is not None else None,
         "particles_lost": int(n0 - sim.n_particles),
         "bonds_installed": sim.anchor_bonds_installed, "bonds_intact_end": int(sim.bonds_intact),
+        "bed_contact_histories": getattr(sim, "anchor_bed_histories", 0),
         "dt_s": float(sim.dt), "dt_limit_s": float(sim.dt_limit), "record_every": sim.record_every,
         "sample_hz": 1.0 / (sim.record_every * sim.dt), "steps": int(sim.step),
         "steps_this_session": int(sim.step - step0), "resumed_from_step": int(step0),

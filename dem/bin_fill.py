@@ -29,7 +29,14 @@ last finished layer (the checkpoint records the spec, seed and card key and is r
 differ). At the end particles whose centre lies above the rim are removed (counted in the
 summary) and ``OUT`` (npz, written atomically) holds ``pos_m``, ``radius_m``, ``class_index``,
 ``class_names``, ``particle_set_key`` (the card's), ``bin_m`` (L, W, H), ``spec_json`` and
-``summary_json``.
+``summary_json``, and the settled bed's contact state (format ``dem-bed-2``): ``vel_m_s``,
+``omega_rad_s``, and every contact with a non-zero history (tangential spring displacement in m,
+rolling spring in its own units, as the engine keeps them): particle pairs ``contact_pairs`` (bed
+indices a < b) with ``contact_hist``, particle-wall contacts ``wall_contacts`` (bed index, bin wall
+index) with ``wall_hist``. A run that starts from the bed restores them, so its contacts carry the
+settled friction forces at t = 0 (without them a reloaded bed first slips to rebuild its friction
+forces, and bonds installed at t = 0 break in that slip: ``studies/anchor_bonds``). Beds of the
+older format ``dem-bed-1`` (positions only) still load, without a contact state.
 
 The time step is ``dt_fraction`` x the engine's stability limit sqrt(m_min / k_max) (default 0.25:
 5.2e-6 s with the seed card; the engine's own default is 0.2). Measured: at 0.4-0.5 a settled
@@ -39,6 +46,7 @@ kinetic energy never falls below ~10x the rest threshold), at 0.2-0.3 it does no
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import math
 import os
@@ -52,9 +60,12 @@ from . import geometry as geo
 from .card import Card, load_card
 from .io import atomic_open, load_checkpoint
 from .packing import lattice_positions
+from .neighbors import carry_pair_state, carry_wall_state
 from .simulation import Simulation
 
-FILL_FORMAT = "dem-bed-1"
+FILL_FORMAT = "dem-bed-2"
+#: formats load_bed reads (dem-bed-1: positions only, no contact state)
+READABLE_FORMATS = ("dem-bed-1", FILL_FORMAT)
 G = 9.81
 
 
@@ -307,14 +318,35 @@ def run_fill(out: str, card: Card | None = None, scale: str = "quick", seed: int
         "layers": layers_info, "particles_before_rim_cut": int(n_before),
     }
     summary["particle_steps_per_s"] = summary["particle_steps"] / max(summary["wall_s_layers"], 1e-9)
+    contacts = contact_state_of(sim)
+    summary["contact_histories"] = {"pairs": int(contacts.pair_ab.shape[0]),
+                                    "wall": int(contacts.wall_pk.shape[0])}
     save_bed(out, sim.pos, sim.rad, class_index, names, card.particle_set_key(),
-             (spec.length_m, spec.width_m, spec.height_m), spec.to_json(), summary)
+             (spec.length_m, spec.width_m, spec.height_m), spec.to_json(), summary, contacts)
     if os.path.exists(ckpt):
         os.unlink(ckpt)
     return summary
 
 
 # ---------------------------------------------------------------------- bed files
+@dataclass
+class ContactState:
+    """The contact state of a settled bed, by bed particle index (SI units).
+
+    ``vel`` (n, 3) m/s and ``omg`` (n, 3) rad/s per particle; ``pair_ab`` (p, 2) the particle
+    pairs (a < b) with a non-zero history ``pair_hist`` (p, 6) as seen from a (tangential spring
+    displacement m, rolling spring); ``wall_pk`` (w, 2) (particle, bin wall index) with
+    ``wall_hist`` (w, 6); ``n_walls`` the number of bin walls the wall indices refer to."""
+
+    vel: np.ndarray
+    omg: np.ndarray
+    pair_ab: np.ndarray
+    pair_hist: np.ndarray
+    wall_pk: np.ndarray
+    wall_hist: np.ndarray
+    n_walls: int
+
+
 @dataclass
 class Bed:
     pos: np.ndarray
@@ -325,6 +357,7 @@ class Bed:
     bin_m: tuple
     spec_json: str
     summary: dict
+    contacts: ContactState | None = None
 
     @property
     def length(self):
@@ -338,13 +371,72 @@ class Bed:
     def height(self):
         return self.bin_m[2]
 
+    def digest(self) -> str:
+        """SHA-256 of the bed's particles and contact state (what a run starting from it sees)."""
+        h = hashlib.sha256(self.pos.tobytes() + self.rad.tobytes())
+        if self.contacts is not None:
+            c = self.contacts
+            for a in (c.vel, c.omg, c.pair_ab, c.pair_hist, c.wall_pk, c.wall_hist):
+                h.update(np.ascontiguousarray(a).tobytes())
+        return h.hexdigest()
 
-def save_bed(path, pos, rad, class_index, class_names, key, bin_m, spec_json, summary) -> None:
+
+def contact_state_of(sim: Simulation) -> ContactState:
+    """The contact state of ``sim`` (prepared, walls = the bin walls only), indexed by the
+    particles' current order (the order the bed file stores them in)."""
+    if len(sim.tools) or sim.fixed.any():
+        raise ValueError("a bed's contact state is taken from a fill (no tools, no fixed spheres)")
+    keep = np.any(sim.pair_hist != 0.0, axis=1)
+    pair_ab = np.stack([sim.pair_i[keep], sim.pair_j[keep]], axis=1).astype(np.int64)
+    wkeep = np.any(sim.cand_hist != 0.0, axis=1)
+    wall_pk = np.stack([sim.cand_p[wkeep], sim.cand_k[wkeep]], axis=1).astype(np.int64)
+    return ContactState(sim.vel.copy(), sim.omg.copy(), pair_ab, sim.pair_hist[keep].copy(),
+                        wall_pk, sim.cand_hist[wkeep].copy(), len(sim.walls))
+
+
+def restore_contact_state(sim: Simulation, state: ContactState, sim_to_bed: np.ndarray) -> int:
+    """Give ``sim`` (prepared; its first ``state.n_walls`` walls are the bin walls) the bed's
+    contact histories. ``sim_to_bed[i]`` is the bed index of sim particle i (after any sort).
+    Contacts involving a particle not in ``sim`` (subset) are skipped. Returns the number of
+    particle-pair histories restored."""
+    n_bed = state.vel.shape[0]
+    bed_to_sim = np.full(n_bed, -1, dtype=np.int64)
+    bed_to_sim[sim_to_bed] = np.arange(sim_to_bed.size)
+    lost = carry_pair_state(bed_to_sim, state.pair_ab[:, 0].copy(), state.pair_ab[:, 1].copy(),
+                            state.pair_hist, np.zeros(0, dtype=np.int8), np.zeros(0),
+                            sim.pair_start, sim.pair_j, sim.pair_hist, np.zeros(0, dtype=np.int8),
+                            np.zeros(0))
+    del lost  # no bonds are carried here
+    carry_wall_state(bed_to_sim, state.wall_pk[:, 0].copy(), state.wall_pk[:, 1].copy(),
+                     state.wall_hist, sim.cand_start, sim.cand_k, sim.cand_hist)
+    sim._forces_valid = False
+    return int(np.count_nonzero(np.any(sim.pair_hist != 0.0, axis=1)))
+
+
+def save_bed(path, pos, rad, class_index, class_names, key, bin_m, spec_json, summary,
+             contacts: ContactState | None = None) -> None:
+    """Write a bed file atomically (format ``dem-bed-2``; without ``contacts`` the contact
+    state arrays are empty and the bed loads with ``contacts = None``)."""
+    c = contacts
     with atomic_open(path, "wb") as fh:
         np.savez(fh, format=FILL_FORMAT, pos_m=pos, radius_m=rad, class_index=class_index,
                  class_names=np.array(class_names), particle_set_key=key,
                  bin_m=np.asarray(bin_m, dtype=float), spec_json=spec_json,
-                 summary_json=json.dumps(summary))
+                 summary_json=json.dumps(summary), has_contacts=c is not None,
+                 vel_m_s=c.vel if c else np.zeros((0, 3)), omega_rad_s=c.omg if c else np.zeros((0, 3)),
+                 contact_pairs=c.pair_ab if c else np.zeros((0, 2), dtype=np.int64),
+                 contact_hist=c.pair_hist if c else np.zeros((0, 6)),
+                 wall_contacts=c.wall_pk if c else np.zeros((0, 2), dtype=np.int64),
+                 wall_hist=c.wall_hist if c else np.zeros((0, 6)),
+                 n_bin_walls=c.n_walls if c else 0)
+
+
+def _contacts_from(z) -> ContactState | None:
+    if str(z["format"]) == "dem-bed-1" or not bool(z["has_contacts"]):
+        return None
+    return ContactState(z["vel_m_s"].copy(), z["omega_rad_s"].copy(), z["contact_pairs"].copy(),
+                        z["contact_hist"].copy(), z["wall_contacts"].copy(), z["wall_hist"].copy(),
+                        int(z["n_bin_walls"]))
 
 
 def load_bed(path: str, card: Card | None = None) -> Bed:
@@ -353,12 +445,12 @@ def load_bed(path: str, card: Card | None = None) -> Bed:
         raise ValueError(f"bed file {path!r} does not exist (make one with dem fill)")
     try:
         with np.load(path, allow_pickle=False) as z:
-            if str(z["format"]) != FILL_FORMAT:
+            if str(z["format"]) not in READABLE_FORMATS:
                 raise KeyError("format")
             bed = Bed(z["pos_m"].copy(), z["radius_m"].copy(), z["class_index"].copy(),
                       [str(s) for s in z["class_names"]], str(z["particle_set_key"]),
                       tuple(float(v) for v in z["bin_m"]), str(z["spec_json"]),
-                      json.loads(str(z["summary_json"])))
+                      json.loads(str(z["summary_json"])), _contacts_from(z))
     except (KeyError, OSError, ValueError) as exc:
         raise ValueError(f"bed file {path!r} is not a {FILL_FORMAT} file ({exc})") from None
     if card is not None and bed.key != card.particle_set_key():
@@ -398,7 +490,11 @@ def build_bed_simulation(bed: Bed, card: Card, dt: float | None = None, dt_fract
 
     ``subset`` (bool mask over the bed's particles, default all) chooses the particles to load;
     ``fixed`` (bool mask over the bed, default none) marks loaded ones as fixed spheres (see
-    :mod:`dem.active_zone`). The time step does not depend on either (it follows the card)."""
+    :mod:`dem.active_zone`). The time step does not depend on either (it follows the card).
+
+    A bed with a contact state (format ``dem-bed-2``) gives the loaded particles their settled
+    velocities, spins and contact histories before the bonds are installed; ``sim.bed_histories``
+    is the number of particle-pair histories restored (0 for a positions-only bed)."""
     n_bed = bed.rad.size
     subset = np.ones(n_bed, dtype=bool) if subset is None else np.asarray(subset, dtype=bool)
     fixed = np.zeros(n_bed, dtype=bool) if fixed is None else np.asarray(fixed, dtype=bool)
@@ -410,14 +506,27 @@ def build_bed_simulation(bed: Bed, card: Card, dt: float | None = None, dt_fract
     sim = Simulation(lo, hi, dt=dt, record_every=record_every, seed=seed, threads=threads)
     ids = card.apply(sim)
     add_bin_walls(sim, bed.length, bed.width, ids["wall"])
+    n_bin_walls = len(sim.walls)
+    c = bed.contacts
+    if c is not None and c.n_walls != n_bin_walls:
+        raise ValueError(f"bed contact state refers to {c.n_walls} bin walls, the bin has {n_bin_walls}")
+    first_id = sim.next_id
+    added = []
     for ci, name in enumerate(bed.class_names):
         sel = (bed.class_index == ci) & subset
         if np.any(sel):
             sim.add_particles(bed.pos[sel], bed.rad[sel], ids[card.particle_class(name).name],
+                              velocities=None if c is None else c.vel[sel],
+                              omegas=None if c is None else c.omg[sel],
                               check_overlap=False, fixed=fixed[sel])
+            added.append(np.flatnonzero(sel))
     if dt is None and card.data["contact"]["model"] == "linear":
         _set_time_step(sim, FillSpec(dt_fraction=dt_fraction), card)
     sim.prepare()
+    sim.bed_histories = 0
+    if c is not None:
+        bed_of_id = np.concatenate(added)
+        sim.bed_histories = restore_contact_state(sim, c, bed_of_id[sim.ids - first_id])
     bonds = 0
     law = card.contact_law()
     if law.bond_tensile_N > 0 or law.bond_shear_N > 0:

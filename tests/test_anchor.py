@@ -133,10 +133,11 @@ def test_single_rod_drag_albert_scaling(bed, tmp_path):
 def test_zone_run_agrees_with_the_whole_bed_and_a_tight_one_does_not(bed, three_rod_run, tmp_path):
     """The zone mechanism: fixed shell, left-out particles, counts, merged height map. On this
     5 cm wide test bin the rods' footprint spans the width (the bin walls already bound the soil
-    beside the rods), so only the ends of the bin are cut. Measured on this bed: a 15 mm zone
-    gives x1.21 the whole bed's mean holding force (peak x1.22); a 20 mm shell that leaves
-    nothing out x1.17 (peak x2.1: the peaks of this 1,300-grain bed are noisy). Control: a 5 mm
-    zone (about one grain) squeezes the soil against the rigid shell, x1.84 (peak x6.1). How far
+    beside the rods), so only the ends of the bin are cut. Measured on this bed (with its saved
+    contact state, 2026-12-12): a 15 mm zone gives x1.25 the whole bed's mean holding force (peak
+    x2.0: the peaks of this 1,300-grain bed are noisy); a 20 mm shell that leaves nothing out
+    x1.14 (peak x1.17). Control: a 5 mm zone (about one grain) squeezes the soil against the
+    rigid shell, x2.9 (peak x21). How far
     the zone must reach in a wide bed is the subject of studies/anchor_zone (much further)."""
     _, full, _ = three_rod_run
     runs = {}

@@ -140,3 +140,71 @@ def test_scale_presets():
         spec_for_scale("huge")
     with pytest.raises(ValueError, match="dt_fraction"):
         _spec(dt_fraction=2.0).validate()
+
+
+def _without_bonds(card):
+    d = copy.deepcopy(card.data)
+    d["contact"]["bond_tensile_N"] = d["contact"]["bond_shear_N"] = 0.0
+    return card_from_dict(d)
+
+
+def _max_rel_force_error(a, b):
+    fa, fb = a.force, b.force
+    oa, ob = np.argsort(a.ids), np.argsort(b.ids)
+    return np.max(np.linalg.norm(fa[oa] - fb[ob], axis=1)) / np.max(np.linalg.norm(fa, axis=1))
+
+
+def test_bed_contact_state_continues_the_settled_state(filled):
+    """A bed file keeps the settled contacts' friction springs: a run that starts from a bed
+    saved mid-run feels the same forces as the run it was saved from, to round-off. A bed of
+    positions only does not (its contacts start without tangential springs).
+
+    Both runs start by evaluating the forces at the saved state (positions, full-step velocities,
+    springs); the run they came from is made to do the same (its own last forces used the
+    half-step velocities of velocity Verlet, a 1 % difference in these small net forces)."""
+    import dataclasses
+
+    from dem.bin_fill import Bed, build_bed_simulation, contact_state_of
+
+    out, _ = filled
+    bed = load_bed(out)
+    assert bed.contacts is not None and bed.contacts.pair_ab.shape[0] > 0.5 * bed.rad.size
+    card = _without_bonds(_card())
+    first, ids, _ = build_bed_simulation(bed, card, threads=1)
+    assert first.bed_histories == bed.contacts.pair_ab.shape[0]  # every saved contact restored
+    first.run(steps=200)
+    class_of_material = {ids[name]: i for i, name in enumerate(bed.class_names)}
+    class_index = np.array([class_of_material[int(m)] for m in first.mat])
+    mid = Bed(first.pos.copy(), first.rad.copy(), class_index, bed.class_names, bed.key, bed.bin_m,
+              bed.spec_json, bed.summary, contact_state_of(first))
+    second, _, _ = build_bed_simulation(mid, card, threads=1)
+    # ids: the second sim numbers the particles of ``mid`` by class; map them back to first's ids
+    order = np.concatenate([np.flatnonzero(class_index == c) for c in range(len(bed.class_names))])
+    second.ids = first.ids[order][second.ids]
+    positions_only, _, _ = build_bed_simulation(dataclasses.replace(mid, contacts=None), card, threads=1)
+    positions_only.ids = first.ids[order][positions_only.ids]
+    first._forces_valid = False
+    for s in (first, second, positions_only):
+        s.run(steps=1)
+    assert _max_rel_force_error(first, second) < 1e-9
+    assert _max_rel_force_error(first, positions_only) > 1e-2
+
+
+def test_positions_only_bed_of_format_1_still_loads(filled, tmp_path):
+    """Beds written before the contact state (format dem-bed-1) load, with ``contacts = None``,
+    and a run from them restores nothing."""
+    import json
+
+    from dem.bin_fill import build_bed_simulation
+
+    bed = load_bed(filled[0])
+    old = tmp_path / "old.npz"
+    np.savez(old, format="dem-bed-1", pos_m=bed.pos, radius_m=bed.rad, class_index=bed.class_index,
+             class_names=np.array(bed.class_names), particle_set_key=bed.key,
+             bin_m=np.asarray(bed.bin_m), spec_json=bed.spec_json,
+             summary_json=json.dumps(bed.summary))
+    b1 = load_bed(str(old), _card())
+    assert b1.contacts is None and np.array_equal(b1.pos, bed.pos)
+    assert b1.digest() != bed.digest()  # a run's identity sees the missing contact state
+    sim, _, _ = build_bed_simulation(b1, _without_bonds(_card()), threads=1)
+    assert sim.bed_histories == 0 and not np.any(sim.pair_hist)

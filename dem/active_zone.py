@@ -19,7 +19,7 @@ where they agree with the whole bed).
 
 The split is an approximation of the whole-bed run, not the same run, and a poor one for the seed
 card: the fixed shell is a rigid wall, and at a margin of one insertion depth the mean holding force
-was still 77 % above the whole bed's (``studies/anchor_zone/README.md``). Experimental: check the
+was still 84 % above the whole bed's (``studies/anchor_zone/README.md``). Experimental: check the
 margin on your own material before using it; the anchor summary states the margin and the counts.
 """
 from __future__ import annotations

@@ -1,7 +1,11 @@
 """The anchor run (``dem anchor``): insert, drag, retract a rigid tool through a filled bin.
 
-Start: a bed from ``dem fill`` (only contact properties come from the card: its bonds are
-installed on the settled bed with the card's gap tolerance). Motion (x = drag direction, z up;
+Start: a bed from ``dem fill`` (only contact properties come from the card). The bed's saved
+contact state (velocities, friction and rolling springs; bed format ``dem-bed-2``) is restored,
+then the card's bonds are installed on the settled bed with the card's gap tolerance, its contact
+forces included. A positions-only bed (format ``dem-bed-1``) still runs, with a warning: its
+contacts start without springs and most bonds break in the first milliseconds
+(``studies/anchor_bonds``). Motion (x = drag direction, z up;
 the tool's reference point, e.g. the middle rod's tip, starts ``clearance_m`` above the mean bed
 surface at x = -drag/2, y = 0):
 

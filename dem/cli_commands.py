@@ -165,7 +165,7 @@ def _add_anchor(sub):
     p.add_argument("--zone-margin", type=float, default=None,
                    help="EXPERIMENTAL: simulate only the particles within this horizontal "
                         "distance (m) of the tool's path, behind a shell of fixed ones (default: "
-                        "the whole bed). With the seed card the forces are still +77 %% (mean "
+                        "the whole bed). With the seed card the forces are still +84 %% (mean "
                         "holding) at one insertion depth: check it on your material "
                         "(studies/anchor_zone) before trusting it")
     p.add_argument("--checkpoint-every", type=float, default=None,

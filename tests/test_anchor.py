@@ -56,6 +56,28 @@ def test_outputs_and_sampling(three_rod_run):
         assert math.isfinite(json.load(open(os.path.join(out, "summary.json")))[key])
     s = np.load(os.path.join(out, "surface.npz"))
     assert s["before_m"].shape == s["after_m"].shape
+    # the bed's settled contact state was restored before the bonds were installed
+    assert summary["bed_contact_histories"] > summary["particles"] and summary["bonds_installed"] > 0
+
+
+def test_positions_only_bed_warns_and_loses_its_bonds_faster(bed, three_rod_run, tmp_path):
+    """A bed without its contact state (format dem-bed-1) still runs, with a warning; its bonds
+    break faster at the start (the contacts slip to rebuild their friction springs)."""
+    import dataclasses
+
+    from dem.bin_fill import load_bed
+
+    _, full, f_full = three_rod_run
+    msgs = []
+    s = run_anchor(str(tmp_path), dataclasses.replace(load_bed(bed), contacts=None), card=_card(),
+                   cfg=AnchorConfig(**{**CFG, "drag_m": 0.005, "hold_s": 0.0}), threads=1,
+                   progress=False, plots=False, log=msgs.append)
+    assert any("positions only" in m for m in msgs)
+    assert s["bed_contact_histories"] == 0 and s["bonds_installed"] == full["bonds_installed"]
+    f = pd.read_csv(tmp_path / "forces.csv")
+    t = 0.005  # before the rods reach the surface (clearance 15 mm at 0.2 m/s: 0.075 s)
+    at = lambda frame: int(frame.bonds_intact[frame.t_s <= t].iloc[-1])  # noqa: E731
+    assert at(f) < 0.8 * at(f_full), (at(f), at(f_full))
 
 
 def test_insertion_force_positive_and_growing(three_rod_run):

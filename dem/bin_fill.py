@@ -265,10 +265,14 @@ def run_fill(out: str, card: Card | None = None, scale: str = "quick", seed: int
             bed = load_bed(out)
         except ValueError:
             bed = None
-        if bed is not None and bed.spec_json == meta["spec"] and bed.key == meta["key"] \
-                and bed.summary.get("seed") == seed:
+        same = bed is not None and bed.spec_json == meta["spec"] and bed.key == meta["key"] \
+            and bed.summary.get("seed") == seed
+        if same and bed.contacts is not None:
             log(f"{out}: bed already complete (same spec, seed and card particle set); nothing to do")
             return bed.summary
+        if same:
+            log(f"{out}: an older bed of positions only (format dem-bed-1); filling again to save "
+                f"its contact state")
     ckpt = _checkpoint_path(out)
     layers_info: list = []
     t_wall0 = time.perf_counter()
@@ -397,16 +401,16 @@ def contact_state_of(sim: Simulation) -> ContactState:
 def restore_contact_state(sim: Simulation, state: ContactState, sim_to_bed: np.ndarray) -> int:
     """Give ``sim`` (prepared; its first ``state.n_walls`` walls are the bin walls) the bed's
     contact histories. ``sim_to_bed[i]`` is the bed index of sim particle i (after any sort).
-    Contacts involving a particle not in ``sim`` (subset) are skipped. Returns the number of
-    particle-pair histories restored."""
+    Contacts involving a particle not in ``sim`` (subset) are skipped. The springs are kept as
+    displacements: under a card with other stiffnesses they carry other forces (capped by its
+    friction at the first step). Returns the number of particle-pair histories restored."""
     n_bed = state.vel.shape[0]
     bed_to_sim = np.full(n_bed, -1, dtype=np.int64)
     bed_to_sim[sim_to_bed] = np.arange(sim_to_bed.size)
-    lost = carry_pair_state(bed_to_sim, state.pair_ab[:, 0].copy(), state.pair_ab[:, 1].copy(),
-                            state.pair_hist, np.zeros(0, dtype=np.int8), np.zeros(0),
-                            sim.pair_start, sim.pair_j, sim.pair_hist, np.zeros(0, dtype=np.int8),
-                            np.zeros(0))
-    del lost  # no bonds are carried here
+    no_bonds_i8, no_bonds_f = np.zeros(0, dtype=np.int8), np.zeros(0)  # histories only, no bonds
+    carry_pair_state(bed_to_sim, state.pair_ab[:, 0].copy(), state.pair_ab[:, 1].copy(),
+                     state.pair_hist, no_bonds_i8, no_bonds_f, sim.pair_start, sim.pair_j,
+                     sim.pair_hist, no_bonds_i8, no_bonds_f)
     carry_wall_state(bed_to_sim, state.wall_pk[:, 0].copy(), state.wall_pk[:, 1].copy(),
                      state.wall_hist, sim.cand_start, sim.cand_k, sim.cand_hist)
     sim._forces_valid = False

@@ -208,3 +208,24 @@ def test_positions_only_bed_of_format_1_still_loads(filled, tmp_path):
     assert b1.digest() != bed.digest()  # a run's identity sees the missing contact state
     sim, _, _ = build_bed_simulation(b1, _without_bonds(_card()), threads=1)
     assert sim.bed_histories == 0 and not np.any(sim.pair_hist)
+
+
+def test_fill_over_an_old_positions_only_bed_fills_again(tmp_path):
+    """``dem fill`` over a bed of the old format (same spec and seed) does not call it complete:
+    it fills again and saves the contact state (the positions come out the same)."""
+    import json
+
+    out = str(tmp_path / "small.npz")
+    spec = _spec(length_m=0.04, width_m=0.04, layers=[("coarse", 30)], gen_lo_m=0.02,
+                 gen_hi_m=0.05, max_settle_s=0.1)
+    run_fill(out, card=_card(), spec=spec, seed=4, threads=1, progress=False)
+    new = load_bed(out)
+    np.savez(out, format="dem-bed-1", pos_m=new.pos, radius_m=new.rad, class_index=new.class_index,
+             class_names=np.array(new.class_names), particle_set_key=new.key,
+             bin_m=np.asarray(new.bin_m), spec_json=new.spec_json,
+             summary_json=json.dumps(new.summary))
+    msgs = []
+    run_fill(out, card=_card(), spec=spec, seed=4, threads=1, progress=False, log=msgs.append)
+    again = load_bed(out)
+    assert "positions only" in msgs[0] and again.contacts is not None
+    assert np.array_equal(again.pos, new.pos)

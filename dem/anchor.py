@@ -235,7 +235,6 @@ def _new_anchor_sim(bed: Bed, card: Card, spec: ToolSpec, cfg: AnchorConfig, mot
     spec.install(sim, t, ids["tool"])
     sim.prepare()
     sim.anchor_bonds_installed = int(bonds)
-    sim.anchor_bed_histories = int(sim.bed_histories)
     sim.anchor_particles = sim.n_particles
     sim.anchor_zone = zone
     return sim
@@ -271,7 +270,7 @@ def _run_with_checkpoints(sim, total_steps: int, every: int, ckpt: str, recorder
             sim.run(steps=n, callback=recorder)
             if bar is not None:
                 bar.update(n)
-            if sim.step < total_steps and every < total_steps:
+            if sim.step < total_steps:
                 sim.save_checkpoint(ckpt)
     finally:
         if bar is not None:
@@ -309,9 +308,9 @@ def run_anchor(out_dir: str, bed: Bed | str, card: Card | None = None, tool: Too
         sim = _new_anchor_sim(bed, card, spec, cfg, motion, bounds[3], threads)
         sim.anchor_identity = identity
         if bed.contacts is None and sim.anchor_bonds_installed:
-            log(f"warning: the bed holds positions only (format dem-bed-1): its "
-                f"contacts start without friction springs and most bonds break in the first "
-                f"milliseconds; refill it with this version of dem fill")
+            log("warning: the bed holds positions only (format dem-bed-1): its contacts start "
+                "without friction springs and most bonds break in the first milliseconds; "
+                "refill it with this version of dem fill")
     zone = sim.anchor_zone
     setup_s = time.perf_counter() - t_wall0
     n0 = sim.anchor_particles
@@ -343,7 +342,7 @@ def run_anchor(out_dir: str, bed: Bed | str, card: Card | None = None, tool: Too
         "zone": zone.counts() if zone is not None else None,
         "particles_lost": int(n0 - sim.n_particles),
         "bonds_installed": sim.anchor_bonds_installed, "bonds_intact_end": int(sim.bonds_intact),
-        "bed_contact_histories": getattr(sim, "anchor_bed_histories", 0),
+        "bed_contact_histories": int(getattr(sim, "bed_histories", 0)),  # absent: older checkpoints
         "dt_s": float(sim.dt), "dt_limit_s": float(sim.dt_limit), "record_every": sim.record_every,
         "sample_hz": 1.0 / (sim.record_every * sim.dt), "steps": int(sim.step),
         "steps_this_session": int(sim.step - step0), "resumed_from_step": int(step0),

@@ -143,9 +143,16 @@ def test_scale_presets():
 
 
 def _without_bonds(card):
-    d = copy.deepcopy(card.data)
-    d["contact"]["bond_tensile_N"] = d["contact"]["bond_shear_N"] = 0.0
-    return card_from_dict(d)
+    return card.with_values(bond_tensile_N=0.0, bond_shear_N=0.0)
+
+
+def _save_as_format_1(bed, path):
+    """Write ``bed`` as a bed file of the old format dem-bed-1 (positions only)."""
+    import json
+    np.savez(path, format="dem-bed-1", pos_m=bed.pos, radius_m=bed.rad, class_index=bed.class_index,
+             class_names=np.array(bed.class_names), particle_set_key=bed.key,
+             bin_m=np.asarray(bed.bin_m), spec_json=bed.spec_json,
+             summary_json=json.dumps(bed.summary))
 
 
 def _max_rel_force_error(a, b):
@@ -193,16 +200,11 @@ def test_bed_contact_state_continues_the_settled_state(filled):
 def test_positions_only_bed_of_format_1_still_loads(filled, tmp_path):
     """Beds written before the contact state (format dem-bed-1) load, with ``contacts = None``,
     and a run from them restores nothing."""
-    import json
-
     from dem.bin_fill import build_bed_simulation
 
     bed = load_bed(filled[0])
     old = tmp_path / "old.npz"
-    np.savez(old, format="dem-bed-1", pos_m=bed.pos, radius_m=bed.rad, class_index=bed.class_index,
-             class_names=np.array(bed.class_names), particle_set_key=bed.key,
-             bin_m=np.asarray(bed.bin_m), spec_json=bed.spec_json,
-             summary_json=json.dumps(bed.summary))
+    _save_as_format_1(bed, old)
     b1 = load_bed(str(old), _card())
     assert b1.contacts is None and np.array_equal(b1.pos, bed.pos)
     assert b1.digest() != bed.digest()  # a run's identity sees the missing contact state
@@ -213,17 +215,12 @@ def test_positions_only_bed_of_format_1_still_loads(filled, tmp_path):
 def test_fill_over_an_old_positions_only_bed_fills_again(tmp_path):
     """``dem fill`` over a bed of the old format (same spec and seed) does not call it complete:
     it fills again and saves the contact state (the positions come out the same)."""
-    import json
-
     out = str(tmp_path / "small.npz")
     spec = _spec(length_m=0.04, width_m=0.04, layers=[("coarse", 30)], gen_lo_m=0.02,
                  gen_hi_m=0.05, max_settle_s=0.1)
     run_fill(out, card=_card(), spec=spec, seed=4, threads=1, progress=False)
     new = load_bed(out)
-    np.savez(out, format="dem-bed-1", pos_m=new.pos, radius_m=new.rad, class_index=new.class_index,
-             class_names=np.array(new.class_names), particle_set_key=new.key,
-             bin_m=np.asarray(new.bin_m), spec_json=new.spec_json,
-             summary_json=json.dumps(new.summary))
+    _save_as_format_1(new, out)
     msgs = []
     run_fill(out, card=_card(), spec=spec, seed=4, threads=1, progress=False, log=msgs.append)
     again = load_bed(out)

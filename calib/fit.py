@@ -52,6 +52,8 @@ def add_fit_arguments(p):
     p.add_argument("--scale", choices=["paper", "quick"], default="paper")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--repeats", type=int, default=3, help="seeds (fills) averaged for promising trials (default 3)")
+    p.add_argument("--flow-votes", type=int, default=5, metavar="N",
+                   help="fills that vote on 'flows' when the first one jams (odd, default 5)")
     p.add_argument("--sampler", choices=["tpe", "cmaes", "random"], default="tpe")
     p.add_argument("--param", action="append", default=[], metavar="NAME=LO:HI[:log]",
                    help="override a range, or NAME=fixed to keep the card value; repeatable")
@@ -221,6 +223,8 @@ def run_fit(a) -> int:
         raise MeasurementError("--trials must be >= 1")
     if a.repeats < 1:
         raise MeasurementError("--repeats must be >= 1")
+    if a.flow_votes < 1 or a.flow_votes % 2 == 0:
+        raise MeasurementError(f"--flow-votes must be an odd number >= 1, got {a.flow_votes}")
     url = resolve_url(a.storage)
     storage = open_storage(url, a.heartbeat, a.grace)          # fail fast on a bad URL
     targets, meas = build_targets(a.video, a.opening, a.no_flow_opening, a.target, a.targets,
@@ -228,7 +232,7 @@ def run_fit(a) -> int:
     card_path = a.card_in or default_card_in(a.video)
     card_in = _load_card(card_path)
     space = build_space(a.param, a.rolling, card_in)
-    cfg = SimConfig(scale=a.scale, seed=a.seed, repeats=a.repeats,
+    cfg = SimConfig(scale=a.scale, seed=a.seed, repeats=a.repeats, flow_votes=a.flow_votes,
                     camera=camera_for(a.video, targets.opening_m))
     name = a.study or f"hopper-{targets.fingerprint()}-{a.scale}"
     definition = _definition_parts(a, targets, space, cfg, card_in)

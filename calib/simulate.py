@@ -3,8 +3,8 @@
 :func:`simulate` runs, for one parameter set (a card),
 
 1. the hopper trial at the flow opening (``dem.hopper.run_hopper_trial``); if it does not flow
-   and ``repeats`` > 1, more fills until a majority of ``repeats`` agrees (near the threshold a
-   fill of a few hundred grains jams by chance); if the majority does not flow, the outcome is
+   and ``flow_votes`` > 1, more fills until a majority of ``flow_votes`` agrees (near the
+   threshold a fill of a few hundred grains jams by chance); if the majority does not flow, the outcome is
    decided and nothing else runs (early stop: the hopper itself stops at 0.4 s when nothing
    leaves it);
 2. a side-view frame of the final state rendered with the same camera as the video (its sidecar
@@ -46,8 +46,9 @@ class SimConfig:
     """What every trial of a study shares (JSON-able through :meth:`to_dict`)."""
 
     def __init__(self, scale="paper", seed=0, repeats=3, repeat_within=3.0, camera=None,
-                 max_s=6.0, noflow_check_s=0.4):
+                 max_s=6.0, noflow_check_s=0.4, flow_votes=5):
         self.scale, self.seed, self.repeats = scale, int(seed), int(repeats)
+        self.flow_votes = int(flow_votes)  # fills that vote on "flows" when the first one jams
         self.repeat_within = float(repeat_within)
         self.camera = camera          # dict for dem.render.Camera, or None (default framing)
         self.max_s, self.noflow_check_s = float(max_s), float(noflow_check_s)
@@ -55,7 +56,7 @@ class SimConfig:
     def to_dict(self):
         return dict(scale=self.scale, seed=self.seed, repeats=self.repeats,
                     repeat_within=self.repeat_within, camera=self.camera, max_s=self.max_s,
-                    noflow_check_s=self.noflow_check_s)
+                    noflow_check_s=self.noflow_check_s, flow_votes=self.flow_votes)
 
     @classmethod
     def from_dict(cls, d):
@@ -180,7 +181,7 @@ def simulate(card, targets, cfg: SimConfig, frame_path: str | None = None) -> di
     times = {"fill_s": 0.0, "flow_run_s": 0.0, "noflow_run_s": 0.0, "render_vision_s": 0.0}
     first = _one_seed(card, targets, cfg, cfg.seed, frame_path, times)
     out = {"seeds": [first]}
-    if not first["flowed"] and cfg.repeats > 1:
+    if not first["flowed"] and cfg.flow_votes > 1:
         _vote_on_flow(card, targets, cfg, frame_path, times, out["seeds"])
     decided = not _majority_flowed(out["seeds"])
     if not decided and targets.no_flow_opening_m is not None:
@@ -202,12 +203,14 @@ def _majority_flowed(seeds) -> bool:
 
 def _vote_on_flow(card, targets, cfg: SimConfig, frame_path, times, seeds) -> None:
     """The first fill jammed: run more fills (seeds + 1, + 2, ...) until a majority of
-    ``cfg.repeats`` fills agrees. Near the jamming threshold the outcome of a few hundred grains is
-    itself random (at the demo's true values 1-2 of 8 quick fills jam, and which ones changes with
-    rounding-level differences), so one jammed fill must not reject a parameter set. The frame is
-    taken from the first fill that flows."""
-    need = cfg.repeats // 2 + 1
-    for k in range(1, cfg.repeats):
+    ``cfg.flow_votes`` fills agrees. Near the jamming threshold the outcome of a few hundred
+    grains is itself random: at the demo's true values 3 of 16 quick fills jammed (seeds 0-7 on
+    two engine versions that differ only in rounding, and which ones jam changes with rounding),
+    so one jammed fill must not reject a parameter set. With a jam chance p = 0.2, a vote of 3
+    fills calls a flowing card jammed 10 % of the time, a vote of 5 (the default) 6 %. The frame
+    is taken from the first fill that flows."""
+    need = cfg.flow_votes // 2 + 1
+    for k in range(1, cfg.flow_votes):
         flowing = sum(s["flowed"] for s in seeds)
         if flowing >= need or len(seeds) - flowing >= need:
             return

@@ -1,12 +1,16 @@
 """The compiled time-step loop: pair forces, per-particle gather with walls, velocity Verlet.
 
-Determinism: the pair kernel visits the half list per particle i and sums i's own side of its
-pairs (plus gravity) straight into ``force[i]``/``torque[i]``; it writes the reaction data for j
-into the pair's own row ``jslot[p]`` of ``pair_out`` (rows ordered by j, so each particle's
-reactions are contiguous; a pair that stops touching zeroes its row once). The gather then adds,
-per particle, its reaction rows in order and its wall contacts (candidate order). No floating-point
-sum depends on how the threads split the work, so results are bitwise identical for any thread
-count.
+Determinism: the particles are cut into a fixed number of pair blocks (consecutive index ranges
+of about equal cost, :data:`neighbors.PAIR_BLOCKS`, never the thread count). The pair kernel
+walks each block's half list row by row (particle i, partners j > i in increasing order): i's side
+of a pair is summed into i's running total, and the reaction goes straight into ``force[j]`` /
+``torque[j]`` when j lies in the same block, else into the pair's own row ``jslot[p]`` of
+``pair_out`` (rows ordered by j, so each particle's cross-block reactions are contiguous; a pair
+that stops touching zeroes its row once). A block is walked by one thread, in index order, and
+no two blocks write the same particle, so each particle's in-block sum has one fixed order. The
+gather then adds, per particle, its cross-block rows in order and its wall contacts (candidate
+order). Results are bitwise identical for any thread count; they depend on the pair blocks, which
+follow from the positions at the last list rebuild (saved in checkpoints).
 
 Integration (velocity Verlet, as LIGGGHTS ``nve/sphere``): half kick v += F dt/(2m), drift
 x += v dt, forces at the new positions from the half-step velocities, half kick.
@@ -25,8 +29,8 @@ STATUS_DONE = 0
 STATUS_REBUILD = 1
 STATUS_NONFINITE = 2
 
-#: pair_out rows: one per pair, ordered by j (``jslot``); columns: force on i (0:3; j receives
-#: minus this), torque on j (3:6)
+#: pair_out rows: one per cross-block pair, ordered by j (``jslot``; -1 for pairs within a block);
+#: columns: force on i (0:3; j receives minus this), torque on j (3:6)
 PAIR_OUT_COLS = 6
 #: cand_out columns: force on the wall (0:3), torque on the wall's tool about its reference (3:6)
 
@@ -34,18 +38,24 @@ PAIR_OUT_COLS = 6
 @njit(cache=True, parallel=True)
 def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_state, bond_ref,
                 table, dt, out, jslot, active, gravity, force, torque, blocks):
-    """Gravity plus i's side of every listed pair into ``force[i]``/``torque[i]``; the reaction
-    data for j into ``out[jslot[p]]``. Returns the number of bonds that broke in this call.
+    """Gravity and every listed pair's forces into ``force``/``torque``: i's side and the
+    reactions on partners j of the same pair block; the reactions on partners of a later block
+    into ``out[jslot[p]]`` (see the module docstring). Returns the number of bonds that broke.
 
-    Pairs are visited per particle i (CSR ``pair_start``), so i's data is loaded once; the
-    threads share the particles as whole work ``blocks`` (boundaries of index ranges of about
-    equal cost, :func:`neighbors.balanced_blocks`).
-    ``active[p]`` = 1 when the pair interacted at the last step; pairs that are apart skip all
-    writes except, when they separate, the ones that clear their history and zero their row."""
+    ``blocks`` holds the pair-block boundaries (:func:`neighbors.pair_blocks`); each block is one
+    prange iteration. ``active[p]`` = 1 when the pair interacted at the last step; pairs that are
+    apart skip all writes except, when they separate, the ones that clear their history and zero
+    their row."""
     has_bonds = bond_state.shape[0] > 0
     nbroken = 0
     for blk in prange(blocks.shape[0] - 1):
-        for i in range(blocks[blk], blocks[blk + 1]):
+        first = blocks[blk]
+        end = blocks[blk + 1]
+        for i in range(first, end):
+            for a in range(3):
+                force[i, a] = mass[i] * gravity[a]
+                torque[i, a] = 0.0
+        for i in range(first, end):
             xi = pos[i, 0]
             yi = pos[i, 1]
             zi = pos[i, 2]
@@ -60,12 +70,13 @@ def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_st
             wix = omg[i, 0]
             wiy = omg[i, 1]
             wiz = omg[i, 2]
-            fx = mi * gravity[0]
-            fy = mi * gravity[1]
-            fz = mi * gravity[2]
-            tx = 0.0
-            ty = 0.0
-            tz = 0.0
+            # gravity and the reactions from the block's earlier rows
+            fx = force[i, 0]
+            fy = force[i, 1]
+            fz = force[i, 2]
+            tx = torque[i, 0]
+            ty = torque[i, 1]
+            tz = torque[i, 2]
             for p in range(pair_start[i], pair_start[i + 1]):
                 j = pair_j[p]
                 dx = xi - pos[j, 0]
@@ -76,10 +87,12 @@ def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_st
                 intact = has_bonds and bond_state[p] == 1
                 if d2 >= rsum * rsum and not intact:
                     if active[p] != 0:
-                        q = jslot[p]
                         for k in range(6):
                             hist[p, k] = 0.0
-                            out[q, k] = 0.0
+                        q = jslot[p]
+                        if q >= 0:
+                            for k in range(6):
+                                out[q, k] = 0.0
                         active[p] = 0
                     continue
                 active[p] = 1
@@ -124,13 +137,21 @@ def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_st
                 tx += tix + mrx
                 ty += tiy + mry
                 tz += tiz + mrz
-                q = jslot[p]
-                out[q, 0] = cfx
-                out[q, 1] = cfy
-                out[q, 2] = cfz
-                out[q, 3] = ratio * tix - mrx
-                out[q, 4] = ratio * tiy - mry
-                out[q, 5] = ratio * tiz - mrz
+                if j < end:
+                    force[j, 0] -= cfx
+                    force[j, 1] -= cfy
+                    force[j, 2] -= cfz
+                    torque[j, 0] += ratio * tix - mrx
+                    torque[j, 1] += ratio * tiy - mry
+                    torque[j, 2] += ratio * tiz - mrz
+                else:
+                    q = jslot[p]
+                    out[q, 0] = cfx
+                    out[q, 1] = cfy
+                    out[q, 2] = cfz
+                    out[q, 3] = ratio * tix - mrx
+                    out[q, 4] = ratio * tiy - mry
+                    out[q, 5] = ratio * tiz - mrz
             force[i, 0] = fx
             force[i, 1] = fy
             force[i, 2] = fz
@@ -169,9 +190,10 @@ def gather_forces(pos, vel, omg, rad, mass, mat, force, torque, local_damping, j
                   pair_out, cand_start, cand_prim, cand_hist, cand_out, ptypes, world, prim_mat,
                   prim_owner, prim_group, prim_active, tool_x, tool_v, tool_w, table, dt,
                   inv_mass, inv_inertia, blocks):
-    """Total force and torque on every particle: ``force``/``torque`` hold gravity and i's side
-    of its pairs (from :func:`pair_forces`); add the pair reactions where the particle is j, the
-    walls and optional local damping, then the closing half kick v += F dt / (2 m) (none when
+    """Total force and torque on every particle: ``force``/``torque`` hold gravity and the pairs
+    of its own pair block (from :func:`pair_forces`); add the reactions from pairs of earlier
+    blocks (rows ``jstart[i]`` to ``jstart[i + 1]`` of ``pair_out``), the walls and optional local
+    damping, then the closing half kick v += F dt / (2 m) (none when
     dt = 0). Threads share the particles as whole work ``blocks``."""
     empty_b = np.zeros(0, dtype=np.int8)
     empty_r = np.zeros(0)

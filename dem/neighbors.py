@@ -150,21 +150,31 @@ def half_pair_list(pos, rad, skin, cell_of, cell_start, dims):
 
 
 @njit(cache=True)
-def transpose_pairs(n, pair_j):
-    """CSR of the pairs by their j particle: ``jstart`` (n+1) and, per pair, its slot
-    ``jslot[p]`` in that order (pairs of one j in increasing pair order: a deterministic gather
-    that reads the slots of particle j contiguously)."""
+def transpose_cross_pairs(n, pair_start, pair_j, blocks):
+    """CSR by j of the cross-block pairs (j in a later pair block than i, see
+    :func:`kernels.pair_forces`): ``jstart`` (n+1) and, per pair, its slot ``jslot[p]`` in that
+    order, -1 for a pair within one block (pairs of one j in increasing pair order: a
+    deterministic gather that reads the slots of particle j contiguously)."""
+    m = pair_j.shape[0]
+    end_of = np.empty(n, dtype=np.int64)  # end of the block of particle i
+    for blk in range(blocks.shape[0] - 1):
+        for i in range(blocks[blk], blocks[blk + 1]):
+            end_of[i] = blocks[blk + 1]
     counts = np.zeros(n + 1, dtype=np.int64)
-    for p in range(pair_j.shape[0]):
-        counts[pair_j[p] + 1] += 1
+    jslot = np.full(m, -1, dtype=np.int32)
+    for i in range(n):
+        for p in range(pair_start[i], pair_start[i + 1]):
+            if pair_j[p] >= end_of[i]:
+                counts[pair_j[p] + 1] += 1
     for i in range(n):
         counts[i + 1] += counts[i]
     fill = counts[:-1].copy()
-    jslot = np.empty(pair_j.shape[0], dtype=np.int32)
-    for p in range(pair_j.shape[0]):
-        j = pair_j[p]
-        jslot[p] = fill[j]
-        fill[j] += 1
+    for i in range(n):
+        for p in range(pair_start[i], pair_start[i + 1]):
+            j = pair_j[p]
+            if j >= end_of[i]:
+                jslot[p] = fill[j]
+                fill[j] += 1
     return counts, jslot
 
 
@@ -198,6 +208,13 @@ def carry_pair_state(old_to_new, old_i, old_j, old_hist, old_state, old_ref, sta
     has_bonds = old_state.shape[0] > 0
     lost = np.zeros(old_i.shape[0], dtype=np.int8)
     for p in prange(old_i.shape[0]):
+        if not (has_bonds and old_state[p] != 0):
+            empty = True
+            for k in range(6):
+                if old_hist[p, k] != 0.0:
+                    empty = False
+            if empty:
+                continue  # the new slot starts at zero anyway: no search
         a = old_to_new[old_i[p]]
         b = old_to_new[old_j[p]]
         q = -1
@@ -233,10 +250,15 @@ def carry_wall_state(old_to_new, old_p, old_k, old_hist, cand_start, cand_k, his
                 hist[q, k] = old_hist[c, k]
 
 
-#: work blocks per parallel loop. Threads take equal shares of whole blocks (static schedule), so
-#: many blocks of equal cost balance any thread count; the blocks never change a result (every
-#: particle's sums are independent of the others)
+#: work blocks of the per-particle loops (gather). Threads take equal shares of whole blocks
+#: (static schedule), so many blocks of equal cost balance any thread count; these blocks never
+#: change a result (every particle's sums are independent of the others)
 WORK_BLOCKS = 64
+#: pair blocks of the pair kernel: reactions within a block are summed in place, so the blocks
+#: fix the order of the sums and must not depend on the thread count. Few blocks keep most pairs
+#: within one (on the 100k bed 4 blocks leave 4 % of the pairs across, 64 blocks 48 %, and the
+#: pair kernel plus gather run 1.1-1.4x faster) and 4 still feed up to 4 threads
+PAIR_BLOCKS = 4
 #: relative costs (one touching particle pair = 1), measured on the settled 20k bed
 COST_PARTICLE = 0.1
 COST_LISTED_PAIR = 0.3
@@ -244,12 +266,12 @@ COST_REACTION_ROW = 0.15
 COST_WALL_CANDIDATE = 1.0
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def touching_per_row(pos, rad, pair_start, pair_j):
     """Number of touching pairs in each half-list row (particle i)."""
     n = pair_start.shape[0] - 1
     out = np.zeros(n, dtype=np.int64)
-    for i in range(n):
+    for i in prange(n):
         for p in range(pair_start[i], pair_start[i + 1]):
             j = pair_j[p]
             d2 = 0.0
@@ -276,11 +298,16 @@ def balanced_blocks(cost, nblocks: int | None = None) -> np.ndarray:
     return cuts
 
 
-def pair_and_gather_blocks(pos, rad, pair_start, pair_j, jstart, cand_start):
-    """Work blocks for the pair kernel (cost: listed and touching pairs of row i) and for the
-    gather (reaction rows and wall candidates of particle i)."""
+def pair_blocks(pos, rad, pair_start, pair_j):
+    """Boundaries of the :data:`PAIR_BLOCKS` pair blocks (cost: listed and touching pairs of row
+    i at the positions ``pos``)."""
     listed = np.diff(pair_start)
-    pair_cost = COST_PARTICLE + COST_LISTED_PAIR * listed + touching_per_row(pos, rad, pair_start, pair_j)
-    gather_cost = (COST_PARTICLE + COST_REACTION_ROW * np.diff(jstart)
-                   + COST_WALL_CANDIDATE * np.diff(cand_start))
-    return balanced_blocks(pair_cost), balanced_blocks(gather_cost)
+    cost = COST_PARTICLE + COST_LISTED_PAIR * listed + touching_per_row(pos, rad, pair_start, pair_j)
+    return balanced_blocks(cost, PAIR_BLOCKS)
+
+
+def gather_blocks(jstart, cand_start):
+    """Work blocks of the gather (cross-block reaction rows and wall candidates of particle i)."""
+    cost = (COST_PARTICLE + COST_REACTION_ROW * np.diff(jstart)
+            + COST_WALL_CANDIDATE * np.diff(cand_start))
+    return balanced_blocks(cost)

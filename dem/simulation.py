@@ -30,8 +30,8 @@ from .kinematics import PrescribedMotion
 from .materials import (COL_DEFINED, COL_KN, COL_KS, COL_MODEL, MODEL_LINEAR, ContactLaw, Material,
                         pair_table, rayleigh_time)
 from .neighbors import (CellGrid, bin_particles, carry_pair_state, carry_wall_state,
-                        drop_fixed_pairs, half_pair_list, pair_and_gather_blocks,
-                        transpose_pairs)
+                        drop_fixed_pairs, gather_blocks, half_pair_list, pair_blocks,
+                        transpose_cross_pairs)
 from .walls import PrimitiveTable, wall_candidates
 
 #: default fraction of the stability limit used when no time step is given
@@ -413,16 +413,19 @@ class Simulation:
 
     def derive_list_arrays(self) -> None:
         """The arrays that follow from the pair and wall lists (not saved in checkpoints): the
-        reaction slots by j, the kernels' output rows, the pair activity flags (all on: the next
-        force evaluation visits every pair) and the balanced work blocks of the two kernels."""
+        pair blocks (from the positions of the last rebuild, ``pos_ref``, so a reloaded run
+        gets the same blocks and the same sums), the cross-block reaction slots by j, the
+        kernels' output rows, the pair activity flags (all on: the next force evaluation visits
+        every pair) and the gather's work blocks."""
         n = self.n_particles
-        self.jstart, self.jslot = transpose_pairs(n, self.pair_j)
-        self.pair_out = np.zeros((self.pair_j.size, PAIR_OUT_COLS))
+        self.pair_blocks = pair_blocks(self.pos_ref, self.rad, self.pair_start, self.pair_j)
+        self.jstart, self.jslot = transpose_cross_pairs(n, self.pair_start, self.pair_j,
+                                                        self.pair_blocks)
+        self.pair_out = np.zeros((int(self.jstart[-1]), PAIR_OUT_COLS))
         self.pair_active = np.ones(self.pair_j.size, dtype=np.int8)
         self.cand_out = np.zeros((self.cand_k.size, 6))
         self.disp2 = np.zeros(n)
-        self.pair_blocks, self.gather_blocks = pair_and_gather_blocks(
-            self.pos, self.rad, self.pair_start, self.pair_j, self.jstart, self.cand_start)
+        self.gather_blocks = gather_blocks(self.jstart, self.cand_start)
 
     def _update_tool_world(self, t: float) -> None:
         for tool in self.tools:

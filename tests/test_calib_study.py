@@ -107,6 +107,7 @@ def test_bad_input_one_line_errors(tmp_path):
         (["--target", "repose_deg=30", "--target", "repose_deg=31"], "contradictory"),
         (["--target", "repose_deg=30", "--storage", "postgresql://u:secret@127.0.0.1:9/none"], "unreachable"),
         (["--target", "repose_deg=30", "--storage", str(tmp_path / "nodir" / "x.db")], "does not exist"),
+        (["--target", "repose_deg=30", "--flow-votes", "4"], "--flow-votes must be an odd number >= 1"),
     ]
     for args, msg in cases:
         r = calib(["fit", *args, "--scale", "quick", "--trials", "1"], tmp_path, analytic=True, timeout=120)

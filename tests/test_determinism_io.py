@@ -44,10 +44,45 @@ def test_work_blocks_balance_the_cost_and_never_change_a_result(monkeypatch):
         monkeypatch.setattr(neighbors, "WORK_BLOCKS", blocks)
         sim = build(2, n=300)
         sim.run(steps=800)
-        assert sim.pair_blocks.size == min(blocks, sim.n_particles) + 1
+        assert sim.gather_blocks.size == min(blocks, sim.n_particles) + 1
         finals.append((by_id(sim, sim.pos), by_id(sim, sim.omg)))
     for pos, omg in finals[1:]:
         assert np.array_equal(pos, finals[0][0]) and np.array_equal(omg, finals[0][1])
+
+
+def test_pair_blocks_sum_the_same_forces_in_place_or_through_rows(monkeypatch):
+    """One block sums every reaction in place, one block per particle sends every reaction
+    through the gather's rows: the forces agree to rounding (a wrong sign or a lost reaction
+    would differ by the size of a contact force). A pressed lattice (every particle touches
+    its neighbours) with random velocities and spins, so every force and torque term is on."""
+    from dem import neighbors
+    rng = np.random.default_rng(5)
+    sim = Simulation((-0.02, -0.02, -0.02), (0.02, 0.02, 0.02), threads=2, skin=0.0002)
+    m = sim.add_material(Material("p", density=2500, youngs=5e6, poisson=0.3))
+    sim.set_contact(m, m, ContactLaw("hertz", restitution=0.3, friction=0.5, rolling_friction=0.1))
+    g = np.arange(7) * 0.00199
+    x = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
+    sim.add_particles(x, rng.uniform(0.00099, 0.001, len(x)), m,
+                      velocities=rng.normal(0, 0.01, (len(x), 3)),
+                      omegas=rng.normal(0, 10.0, (len(x), 3)))
+    sim.run(steps=1)
+    touching = np.linalg.norm(sim.pos[sim.pair_i] - sim.pos[sim.pair_j], axis=1) \
+        < sim.rad[sim.pair_i] + sim.rad[sim.pair_j]
+    assert touching.sum() > sim.n_particles
+    params = np.array([*sim.gravity, sim.local_damping, (0.5 * sim.skin) ** 2])
+    results = []
+    for blocks in (1, neighbors.PAIR_BLOCKS, sim.n_particles):
+        monkeypatch.setattr(neighbors, "PAIR_BLOCKS", blocks)
+        sim.derive_list_arrays()
+        sim._prime_forces(params, np.zeros(1, dtype=np.int64))
+        results.append((sim.force.copy(), sim.torque.copy(), np.mean(sim.jslot >= 0)))
+    assert results[0][2] == 0.0 and results[2][2] > 0.9 and 0.0 < results[1][2] < 0.5
+    scale = np.abs(results[0][0]).max()
+    tscale = np.abs(results[0][1]).max()
+    assert scale > 0.0 and tscale > 0.0
+    for force, torque, _ in results[1:]:
+        assert np.abs(force - results[0][0]).max() < 1e-12 * scale
+        assert np.abs(torque - results[0][1]).max() < 1e-12 * tscale
 
 
 def test_bitwise_identical_for_1_and_2_threads_and_reruns():

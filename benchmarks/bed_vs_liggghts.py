@@ -2,7 +2,7 @@
 
     apt-get install -y liggghts openmpi-bin
     python benchmarks/bed_vs_liggghts.py --particles 20000 --steps 10000 --rounds 3
-    python benchmarks/bed_vs_liggghts.py --particles 100000 --steps 5000 --rounds 1
+    python benchmarks/bed_vs_liggghts.py --particles 100000 --steps 5000 --rounds 1 [--models constant]
 
 For each N and round it runs LIGGGHTS (2 MPI ranks, ``../shared/reference/liggghts/in.bed``),
 ``dem bench bed --rolling-model constant`` (the input's ``cdt`` rolling friction: like for like)
@@ -28,6 +28,9 @@ import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 IN_BED = os.path.join(HERE, "..", "..", "shared", "reference", "liggghts", "in.bed")
+#: our rolling models timed in each round: constant torque (the input's cdt, like for like) and
+#: our default rolling spring
+MODELS = ("constant", "spring")
 
 
 def run_liggghts(n: int, steps: int) -> dict:
@@ -54,16 +57,17 @@ def run_ours(n: int, steps: int, threads: int, rolling_model: str) -> dict:
     return json.loads(out)
 
 
-def one_round(n: int, steps: int, threads: int, liggghts_first: bool) -> dict:
+def one_round(n: int, steps: int, threads: int, liggghts_first: bool, models=MODELS) -> dict:
     runs = {}
-    order = ["liggghts", "constant", "spring"] if liggghts_first else ["constant", "spring", "liggghts"]
+    order = ["liggghts", *models] if liggghts_first else [*models, "liggghts"]
     for what in order:
         runs[what] = run_liggghts(n, steps) if what == "liggghts" else run_ours(n, steps, threads, what)
     lig = runs["liggghts"]["particle_steps_per_second"]
-    return {"order": order, "load_average_1min_after": os.getloadavg()[0], "liggghts": runs["liggghts"],
-            "ours_constant_rolling": runs["constant"], "ours_spring_rolling": runs["spring"],
-            "ratio_constant": runs["constant"]["particle_steps_per_second"] / lig,
-            "ratio_spring": runs["spring"]["particle_steps_per_second"] / lig}
+    out = {"order": order, "load_average_1min_after": os.getloadavg()[0], "liggghts": runs["liggghts"]}
+    for m in models:
+        out[f"ours_{m}_rolling"] = runs[m]
+        out[f"ratio_{m}"] = runs[m]["particle_steps_per_second"] / lig
+    return out
 
 
 def summary(values) -> dict:
@@ -79,34 +83,36 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=10000)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--models", nargs="+", choices=MODELS, default=list(MODELS),
+                    help="our rolling models to time (default both)")
     args = ap.parse_args()
     if args.rounds < 1:
         raise SystemExit(f"--rounds must be >= 1, got {args.rounds}")
+    models = tuple(m for m in MODELS if m in args.models)
     for n in args.particles:
         rounds = []
         for r in range(args.rounds):
-            rounds.append(one_round(n, args.steps, args.threads, liggghts_first=(r % 2 == 0)))
+            rounds.append(one_round(n, args.steps, args.threads, (r % 2 == 0), models))
             last = rounds[-1]
+            ours = ", ".join(f"ours {m} {last[f'ours_{m}_rolling']['particle_steps_per_second']:.3g} "
+                             f"({last[f'ratio_{m}']:.2f}x)" for m in models)
             print(f"N={n} round {r + 1}: LIGGGHTS {last['liggghts']['particle_steps_per_second']:.3g}, "
-                  f"ours constant {last['ours_constant_rolling']['particle_steps_per_second']:.3g} "
-                  f"({last['ratio_constant']:.2f}x), spring "
-                  f"{last['ours_spring_rolling']['particle_steps_per_second']:.3g} "
-                  f"({last['ratio_spring']:.2f}x) particle-steps/s", flush=True)
+                  f"{ours} particle-steps/s", flush=True)
         res = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
                "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
                "particles": n, "steps": args.steps, "threads": args.threads,
-               "ratio_constant_rolling": summary([r["ratio_constant"] for r in rounds]),
-               "ratio_spring_rolling": summary([r["ratio_spring"] for r in rounds]),
+               **{f"ratio_{m}_rolling": summary([r[f"ratio_{m}"] for r in rounds]) for m in models},
                "rounds": rounds}
         path = os.path.join(HERE, "results", f"bed_{n}.json")
         with open(path + ".tmp", "w") as fh:
             json.dump(res, fh, indent=2)
         os.replace(path + ".tmp", path)
-        c, sp = res["ratio_constant_rolling"], res["ratio_spring_rolling"]
-        print(f"N={n}: ours / LIGGGHTS, median over {args.rounds} rounds: {c['median']:.2f} "
-              f"({c['min']:.2f}-{c['max']:.2f}) like for like (constant-torque rolling), "
-              f"{sp['median']:.2f} ({sp['min']:.2f}-{sp['max']:.2f}) with our rolling spring; "
-              f"bytes/particle {rounds[-1]['ours_spring_rolling']['engine_bytes_per_particle']:.0f}")
+        ratios = ", ".join(f"{m} rolling {res[f'ratio_{m}_rolling']['median']:.2f} "
+                           f"({res[f'ratio_{m}_rolling']['min']:.2f}-{res[f'ratio_{m}_rolling']['max']:.2f})"
+                           for m in models)
+        bpp = rounds[-1][f"ours_{models[-1]}_rolling"]["engine_bytes_per_particle"]
+        print(f"N={n}: ours / LIGGGHTS, median over {args.rounds} rounds: {ratios}; "
+              f"bytes/particle {bpp:.0f}")
 
 
 if __name__ == "__main__":

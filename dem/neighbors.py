@@ -256,8 +256,9 @@ def carry_wall_state(old_to_new, old_p, old_k, old_hist, cand_start, cand_k, his
 WORK_BLOCKS = 64
 #: pair blocks of the pair kernel: reactions within a block are summed in place, so the blocks
 #: fix the order of the sums and must not depend on the thread count. Few blocks keep most pairs
-#: within one (on the 100k bed 4 blocks leave 4 % of the pairs across, 64 blocks 48 %, and the
-#: pair kernel plus gather run 1.1-1.4x faster) and 4 still feed up to 4 threads
+#: within one: 4 blocks leave 4 % of the pairs across on the 100k bed (25 % on the 20k bed, where
+#: 64 blocks left 48 %), and the 100k bed's pair kernel plus gather ran 1.07-1.39x faster than with
+#: every reaction through the rows; 4 still feed up to 4 threads
 PAIR_BLOCKS = 4
 #: relative costs (one touching particle pair = 1), measured on the settled 20k bed
 COST_PARTICLE = 0.1

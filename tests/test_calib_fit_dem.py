@@ -18,11 +18,12 @@ def _study(db):
 def test_demo_video_true_card_trial(tmp_path):
     """One real trial with the demo's true values: the simulated pile is measured by the vision
     pipeline and geometrically, both flow outcomes come out right, the frame and card are written.
-    Three fills, as a fit decides (at this card a quick-scale fill of 385 grains jams now and then:
-    which one does depends on rounding, so one fill alone would test the rounding)."""
+    When the first fill jams, up to five fills vote, as in a fit (at this card a quick-scale fill
+    of 385 grains jams now and then, and which one does depends on rounding: one fill alone would
+    test the rounding)."""
     db = tmp_path / "c.db"
     r = calib(["fit", "--video", VIDEO, "--no-flow-opening", "0.013", "--scale", "quick", "--trials", "1",
-               "--repeats", "3", "--enqueue", TRUE_CARD, "--storage", str(db),
+               "--repeats", "1", "--enqueue", TRUE_CARD, "--storage", str(db),
                "--card-out", str(tmp_path / "fitted.json")], tmp_path, timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
     t = _study(db).trials[0]

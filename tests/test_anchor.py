@@ -262,3 +262,20 @@ def test_cli_bad_input_exit_2(args, word, tmp_path):
     assert p.returncode == 2, p.stderr
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and word in lines[0], p.stderr
+
+
+@pytest.mark.parametrize("deg", [10.0, -10.0])
+def test_orientation_tilts_the_rods_about_y_with_positive_tops_forward(deg):
+    """+10 deg tilts the rods' tops towards +x (the drag direction), so the tips trail; the
+    tilt holds through every phase and the tip (the reference point) follows the same path."""
+    from dem.anchor import anchor_motion
+
+    cfg = AnchorConfig(orientation_deg=deg)
+    motion, bounds = anchor_motion(cfg, surface_z=0.1, start_x=-0.1)
+    level, _ = anchor_motion(AnchorConfig(), surface_z=0.1, start_x=-0.1)
+    for t in (0.0, 0.5 * bounds[0], 0.5 * (bounds[0] + bounds[1]), bounds[2]):
+        R, x = motion.pose(t)
+        axis = R @ np.array([0.0, 0.0, 1.0])
+        a = math.radians(deg)
+        assert np.allclose(axis, [math.sin(a), 0.0, math.cos(a)], atol=1e-12)
+        assert np.allclose(x, level.pose(t)[1], atol=1e-15)

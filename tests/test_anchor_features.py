@@ -66,3 +66,16 @@ def test_cli_writes_the_json(tmp_path):
     assert features_mod.main(["--forces", str(csv), "--out", str(out)]) == 0
     data = json.loads(out.read_text())
     assert data["insert"]["peak_depth_below_surface_m"] == pytest.approx(0.1 - (0.105 - 0.11 * 0.45))
+
+
+@pytest.mark.parametrize("content", [None, "t_s,holding_N\n0.001,1.0\n", ""])
+def test_cli_refuses_a_file_that_is_not_a_force_table(tmp_path, capsys, content):
+    path = tmp_path / "forces.csv"
+    if content is not None:
+        path.write_text(content)
+    with pytest.raises(SystemExit) as exc:
+        features_mod.main(["--forces", str(path), "--out", str(tmp_path / "f.json")])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "--forces" in err
+    assert not (tmp_path / "f.json").exists()

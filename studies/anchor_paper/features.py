@@ -31,6 +31,10 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", ".."))
 from dem.io import write_text  # noqa: E402
 
 
+#: columns of ``forces.csv`` the features read
+COLUMNS = ("t_s", "z_m", "holding_N", "perpendicular_N", "drag_distance_m", "phase", "bonds_intact")
+
+
 def _slope(x, y) -> float:
     return float(np.polyfit(x, y, 1)[0]) if len(x) > 2 else float("nan")
 
@@ -101,7 +105,14 @@ def main(argv=None) -> int:
                          "default: summary.json beside the forces, if there")
     ap.add_argument("--out", default=None, help="write the JSON here too (atomically)")
     a = ap.parse_args(argv)
-    frame = pd.read_csv(a.forces)
+    try:
+        frame = pd.read_csv(a.forces)
+    except (OSError, ValueError) as exc:
+        ap.error(f"--forces {a.forces!r} is not a readable forces.csv: {exc}")
+    missing = sorted(set(COLUMNS) - set(frame.columns))
+    if missing or frame.empty:
+        ap.error(f"--forces {a.forces!r} must be a dem anchor forces.csv with rows and the columns "
+                 f"{', '.join(COLUMNS)}; missing: {', '.join(missing) or 'rows'}")
     z = a.surface_z
     summary = os.path.join(os.path.dirname(a.forces), "summary.json")
     if z is None and os.path.exists(summary):

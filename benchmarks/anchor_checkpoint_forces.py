@@ -36,7 +36,7 @@ def main(argv=None):
     res = {"t_s": sim.time, "step": sim.step, "total_s": bounds[3],
            "phase": str(frame.phase.iloc[-1]), "particles": sim.n_particles,
            "drag_distance_m": float(frame.drag_distance_m.iloc[-1]),
-           "bonds_intact": int(sim.bonds_intact), **summarize(frame, cfg)}
+           "bonds_intact": int(sim.bonds_intact), **summarize(frame)}
     print(json.dumps(res, indent=2))
     return res
 

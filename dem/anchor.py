@@ -124,7 +124,8 @@ def _phase(t, bounds):
     return np.where(t <= t1, "insert", np.where(t <= t2, "drag", np.where(t <= t3, "retract", "hold")))
 
 
-def summarize(frame, cfg: AnchorConfig) -> dict:
+def summarize(frame) -> dict:
+    """The summary figures (N, N/m) of a ``forces.csv`` table (:func:`force_frame`)."""
     ins = frame[frame.phase == "insert"]
     drag = frame[frame.phase == "drag"]
     ret = frame[frame.phase == "retract"]
@@ -335,7 +336,7 @@ def run_anchor(out_dir: str, bed: Bed | str, card: Card | None = None, tool: Too
     hm1 = height_map(pos1, rad1, bed.length, bed.width)[0]
     with atomic_open(os.path.join(out_dir, "surface.npz"), "wb") as fh:
         np.savez(fh, before_m=hm0, after_m=hm1, x_m=xc, y_m=yc)
-    summary = summarize(frame, cfg)
+    summary = summarize(frame)
     summary.update({
         "tool": spec.name, "config": asdict(cfg), "surface_z_m": surface_z,
         "phase_end_times_s": list(bounds), "particles": n0, "bed_particles": int(bed.rad.size),

@@ -28,15 +28,12 @@ import pandas as pd
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", ".."))
 
+from dem.anchor import summarize  # noqa: E402
 from dem.io import write_text  # noqa: E402
 
 
 #: columns of ``forces.csv`` the features read
 COLUMNS = ("t_s", "z_m", "holding_N", "perpendicular_N", "drag_distance_m", "phase", "bonds_intact")
-
-
-def _slope(x, y) -> float:
-    return float(np.polyfit(x, y, 1)[0]) if len(x) > 2 else float("nan")
 
 
 def insert_features(frame: pd.DataFrame, surface_z_m: float | None) -> dict:
@@ -53,7 +50,8 @@ def insert_features(frame: pd.DataFrame, surface_z_m: float | None) -> dict:
     return out
 
 
-def drag_features(frame: pd.DataFrame) -> dict:
+def drag_features(frame: pd.DataFrame, base: dict) -> dict:
+    """``base``: :func:`dem.anchor.summarize` of the same frame (mean, slope, perpendicular mean)."""
     drag = frame[frame.phase == "drag"]
     if len(drag) < 8:
         return {}
@@ -68,17 +66,12 @@ def drag_features(frame: pd.DataFrame) -> dict:
     reached = np.flatnonzero(running >= 0.9 * plateau)
     return {"drag_length_m": length,
             "holding_quarter_means_N": quarters,
-            "holding_mean_N": float(h.mean()),
+            "holding_mean_N": base["mean_holding_N"],
             "holding_second_half_mean_N": plateau,
-            "holding_slope_N_per_m": _slope(s, h),
+            "holding_slope_N_per_m": base["holding_buildup_N_per_m"],
             "distance_to_90pct_plateau_m": float(s[reached[0]]) if reached.size else float("nan"),
-            "perpendicular_mean_N": float(drag.perpendicular_N.mean()),
-            "perpendicular_slope_N_per_m": _slope(s, drag.perpendicular_N.to_numpy())}
-
-
-def retract_features(frame: pd.DataFrame) -> dict:
-    ret = frame[frame.phase == "retract"]
-    return {"peak_disengagement_N": float((-ret.perpendicular_N).max())} if len(ret) else {}
+            "perpendicular_mean_N": base["mean_perpendicular_drag_N"],
+            "perpendicular_slope_N_per_m": float(np.polyfit(s, drag.perpendicular_N.to_numpy(), 1)[0])}
 
 
 def bond_features(frame: pd.DataFrame) -> dict:
@@ -92,9 +85,12 @@ def bond_features(frame: pd.DataFrame) -> dict:
 
 def features(frame: pd.DataFrame, surface_z_m: float | None = None) -> dict:
     """All phase features of one force table (see the module docstring)."""
+    base = summarize(frame)
+    retract = {"peak_disengagement_N": base["peak_disengagement_N"]} \
+        if (frame.phase == "retract").any() else {}
     return {"t_end_s": float(frame.t_s.iloc[-1]), "samples": int(len(frame)),
-            "insert": insert_features(frame, surface_z_m), "drag": drag_features(frame),
-            "retract": retract_features(frame), "bonds_intact": bond_features(frame)}
+            "insert": insert_features(frame, surface_z_m), "drag": drag_features(frame, base),
+            "retract": retract, "bonds_intact": bond_features(frame)}
 
 
 def main(argv=None) -> int:

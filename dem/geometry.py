@@ -361,9 +361,18 @@ def primitive_distance(ptype, params_row, x0, x1, x2):
 def primitive_aabb(ptype, params_row):
     """Axis-aligned bounding box ``(xmin, ymin, zmin, xmax, ymax, zmax)`` in m.
 
-    PLANE (and unknown types) return -inf/+inf on all axes.
+    A PLANE whose normal lies along an axis is bounded on that axis (its offset); every other
+    plane (and an unknown type) returns -inf/+inf on all axes.
     """
     p = params_row
+    if ptype == PLANE:
+        lo = [-_INF, -_INF, -_INF]
+        hi = [_INF, _INF, _INF]
+        for a in range(3):
+            if p[3 + (a + 1) % 3] == 0.0 and p[3 + (a + 2) % 3] == 0.0:
+                lo[a] = p[a]
+                hi[a] = p[a]
+        return lo[0], lo[1], lo[2], hi[0], hi[1], hi[2]
     if ptype == TRIANGLE:
         return (min(p[0], p[3], p[6]), min(p[1], p[4], p[7]),
                 min(p[2], p[5], p[8]), max(p[0], p[3], p[6]),

@@ -32,10 +32,15 @@ STATUS_NONFINITE = 2
 #: pair_out rows: one per cross-block pair, ordered by j (``jslot``; -1 for pairs within a block);
 #: columns: force on i (0:3; j receives minus this), torque on j (3:6)
 PAIR_OUT_COLS = 6
+#: LLVM fast-math flags of the two force kernels (pair forces, gather with the walls): fused
+#: multiply-add, reciprocals, approximate functions, reassociation, no signed zeros. They change
+#: the rounding, not the determinism (each kernel is one compiled code whatever the thread count).
+#: Never "nnan"/"ninf": the engine's NaN checks must stay (``kick_drift`` has no fast math)
+FORCE_FASTMATH = {"contract", "arcp", "afn", "reassoc", "nsz"}
 #: cand_out columns: force on the wall (0:3), torque on the wall's tool about its reference (3:6)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FORCE_FASTMATH)
 def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_state, bond_ref,
                 table, dt, out, jslot, active, gravity, force, torque, blocks):
     """Gravity and every listed pair's forces into ``force``/``torque``: i's side and the
@@ -185,7 +190,7 @@ def _mesh_duplicate(i, c, cand_start, cand_prim, ptypes, world, prim_group, prim
     return False
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FORCE_FASTMATH)
 def gather_forces(pos, vel, omg, rad, mass, mat, force, torque, local_damping, jstart,
                   pair_out, cand_start, cand_prim, cand_hist, cand_out, ptypes, world, prim_mat,
                   prim_owner, prim_group, prim_active, tool_x, tool_v, tool_w, table, dt,

@@ -30,8 +30,8 @@ from .kinematics import PrescribedMotion
 from .materials import (COL_DEFINED, COL_KN, COL_KS, COL_MODEL, MODEL_LINEAR, ContactLaw, Material,
                         pair_table, rayleigh_time)
 from .neighbors import (CellGrid, bin_particles, carry_pair_state, carry_wall_state,
-                        drop_fixed_pairs, gather_blocks, half_pair_list, pair_blocks,
-                        transpose_cross_pairs)
+                        drop_fixed_pairs, gather_blocks, half_pair_list, outside_domain,
+                        pair_blocks, transpose_cross_pairs)
 from .walls import PrimitiveTable, wall_candidates
 
 #: default fraction of the stability limit used when no time step is given
@@ -342,11 +342,10 @@ class Simulation:
     def _kept_particles(self, doomed=None):
         """Indices of the particles still inside the domain and not ``doomed`` (None when all
         are kept); the others are counted as removed. A non-finite position stops the run."""
-        bad = ~np.all(np.isfinite(self.pos), axis=1)
-        if np.any(bad):
-            i = int(np.flatnonzero(bad)[0])
-            raise SimulationError(self._nonfinite_message(i))
-        out = np.any(self.pos < self.domain_lo, axis=1) | np.any(self.pos > self.domain_hi, axis=1)
+        first_bad, out = outside_domain(self.pos, self.domain_lo, self.domain_hi)
+        if first_bad >= 0:
+            raise SimulationError(self._nonfinite_message(int(first_bad)))
+        out = out.view(np.bool_)
         if doomed is not None:
             out |= doomed
         if not np.any(out):
@@ -358,7 +357,7 @@ class Simulation:
     def _permute_particles(self, new_to_old: np.ndarray) -> None:
         """Reorder/drop the per-particle arrays (new index -> old index)."""
         for name in ("pos", "vel", "omg", "force", "torque", "rad", "mass", "mat", "ids", "fixed"):
-            setattr(self, name, getattr(self, name)[new_to_old])
+            setattr(self, name, np.take(getattr(self, name), new_to_old, axis=0))
         self.inv_mass = 1.0 / self.mass
         self.inv_inertia = 1.0 / (0.4 * self.mass * self.rad**2)
         if self.fixed.any():

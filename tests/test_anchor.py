@@ -80,17 +80,50 @@ def test_positions_only_bed_warns_and_loses_its_bonds_faster(bed, three_rod_run,
     assert at(f) < 0.8 * at(f_full), (at(f), at(f_full))
 
 
-def test_insertion_force_positive_and_growing(three_rod_run):
-    _, summary, f = three_rod_run
+def _buried_insertion(out_dir, summary):
+    """(depth below the mean surface (m), perpendicular force (N)) of the insertion samples
+    taken with the reference point more than 2 mm deep."""
+    f = pd.read_csv(os.path.join(out_dir, "forces.csv"))
     ins = f[f.phase == "insert"]
-    depth = summary["surface_z_m"] - ins.z_m  # depth of the reference point below the surface
-    # a single realisation of a small bed is noisy: test the trend (least-squares slope of the
-    # resistance against depth while buried, with its standard error), not two window means
-    buried = ins[depth > 0.002]
-    fit = np.polyfit(depth[depth > 0.002], buried.perpendicular_N, 1, cov=True)
-    slope, slope_se = fit[0][0], math.sqrt(fit[1][0, 0])
-    assert slope > 3.0 * slope_se and slope > 0, (slope, slope_se)
-    assert buried.perpendicular_N.mean() > 0
+    depth = summary["surface_z_m"] - ins.z_m
+    keep = depth > 0.002
+    return depth[keep].to_numpy(), ins.perpendicular_N[keep].to_numpy()
+
+
+@pytest.fixture(scope="module")
+def insertion_realizations(three_rod_run, tmp_path_factory):
+    """The three-rod insertion in five independent beds (fill seeds 2-6; seed 2 is the
+    module's full run, the others stop after 2 mm of drag)."""
+    out, summary, _ = three_rod_run
+    runs = [_buried_insertion(out, summary)]
+    for seed in (3, 4, 5, 6):
+        d = tmp_path_factory.mktemp(f"insert{seed}")
+        run_fill(str(d / "bed.npz"), card=_card(), spec=_spec(), seed=seed, threads=1,
+                 progress=False)
+        s = run_anchor(str(d), str(d / "bed.npz"), card=_card(), tool="three_rod",
+                       cfg=AnchorConfig(**{**CFG, "drag_m": 0.002, "hold_s": 0.0}), threads=1,
+                       progress=False, plots=False)
+        runs.append(_buried_insertion(str(d), s))
+    return runs
+
+
+def test_insertion_force_positive_and_growing(three_rod_run, insertion_realizations):
+    """The resistance to insertion grows with depth. One small bed is too noisy to show it
+    reliably (a few grains carry the rod tips: in 1 of 9 beds tried, 2026-12-13, the deeper half
+    of the burial was only 4 % above the shallower half), so the trend is tested on five
+    independent beds together: the mean force over the deeper half of each burial against the
+    mean over its shallower half. A force growing linearly from zero at the surface gives a ratio
+    of about 2.4 (half means at about 0.65 and 1.55 cm); no growth gives 1. The nine beds tried
+    gave 1.04-3.2 one by one, about 2 on average."""
+    _, summary, _ = three_rod_run
+    shallow, deep = [], []
+    for depth, force in insertion_realizations:
+        mid = np.median(depth)
+        shallow.append(force[depth < mid].mean())
+        deep.append(force[depth >= mid].mean())
+    assert np.mean(deep) > 1.3 * np.mean(shallow), (shallow, deep)
+    for depth, force in insertion_realizations:
+        assert force.mean() > 0
     assert summary["peak_insertion_N"] > 0
 
 

@@ -145,3 +145,42 @@ def test_sphere_rests_on_an_stl_box(tmp_path):
     sim.add_particles([[0.0, 0.0, r]], [r], m)  # on the diagonal shared by the two triangles
     sim.run(duration=0.4)
     assert r - sim.pos[0, 2] == pytest.approx(sim.mass[0] * 9.81 / 1e4, rel=1e-3)
+
+
+# ---------------------------------------------------------------- wall candidate lists
+def test_wall_candidates_match_brute_force_for_bounded_and_unbounded_planes():
+    """The candidate list (every particle within skin of a primitive, gap > -radius) is the
+    brute-force set, whether the primitive's box bounds the cell search (a plane normal to an
+    axis, a triangle) or not (a tilted plane)."""
+    from dem.neighbors import CellGrid, bin_particles
+    from dem.walls import PrimitiveTable, wall_candidates
+
+    rng = np.random.default_rng(4)
+    lo, hi = np.zeros(3), np.array([0.1, 0.08, 0.12])
+    n = 4000
+    pos = rng.uniform(lo, hi, size=(n, 3))
+    rad = rng.uniform(0.001, 0.002, size=n)
+    skin = 0.0008
+    walls = PrimitiveTable()
+    rows = [geometry.plane_row([0, 0, 0.003], [0, 0, 1]),
+            geometry.plane_row([0.1, 0, 0], [-1, 0, 0]),
+            geometry.plane_row([0, 0.04, 0.06], [0, 0.6, 0.8])]
+    for row in rows:
+        walls.add(geometry.PLANE, [row], 0)
+    walls.add_mesh(np.array([[[0.02, 0.02, 0.05], [0.07, 0.02, 0.05], [0.02, 0.07, 0.09]]]), 0)
+    grid = CellGrid(lo, hi, 2 * rad.max() + skin)
+    _, cell_start, order = bin_particles(pos, lo, grid.cell_size, grid.dims)
+    pos, rad = pos[order], rad[order]
+    cell_of, cell_start, _ = bin_particles(pos, lo, grid.cell_size, grid.dims)
+    cp, ck = wall_candidates(pos, rad, skin, walls.ptypes, walls.world, walls.active, lo,
+                             grid.cell_size, grid.dims, cell_start, np.arange(n))
+    got = set(zip(cp.tolist(), ck.tolist()))
+    want = set()
+    for k in range(len(walls)):
+        for i in range(n):
+            d = geometry.primitive_distance(int(walls.ptypes[k]), walls.world[k], *pos[i])[0]
+            if -rad[i] < d < rad[i] + skin:
+                want.add((i, k))
+    assert len(cp) == len(got)  # no couple twice
+    assert got == want
+    assert all(sum(1 for _, k in want if k == kk) > 20 for kk in range(len(walls)))

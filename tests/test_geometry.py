@@ -241,7 +241,12 @@ def test_capsule_and_box_features_classified():
 
 # --------------------------------------------------------------------- AABB
 def test_aabb_exact_and_contains_surface():
-    assert g.primitive_aabb(g.PLANE, g.plane_row([0, 0, 0], [0, 0, 1])) == \
+    # a plane normal to an axis is bounded on that axis only; a tilted plane nowhere
+    assert g.primitive_aabb(g.PLANE, g.plane_row([0, 0, 0.25], [0, 0, 1])) == \
+        (-np.inf, -np.inf, 0.25, np.inf, np.inf, 0.25)
+    assert g.primitive_aabb(g.PLANE, g.plane_row([-0.5, 0, 0], [-1, 0, 0])) == \
+        (-0.5, -np.inf, -np.inf, -0.5, np.inf, np.inf)
+    assert g.primitive_aabb(g.PLANE, g.plane_row([0, 0, 0], [0, 1, 1])) == \
         (-np.inf, -np.inf, -np.inf, np.inf, np.inf, np.inf)
     np.testing.assert_allclose(g.primitive_aabb(g.TRIANGLE, TRI), [0, 0, 0, 2, 2, 0])
     np.testing.assert_allclose(g.primitive_aabb(g.CYLINDER, CYL), [-1, -1, 0, 1, 1, 2])

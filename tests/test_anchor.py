@@ -109,12 +109,13 @@ def insertion_realizations(three_rod_run, tmp_path_factory):
 
 def test_insertion_force_positive_and_growing(three_rod_run, insertion_realizations):
     """The resistance to insertion grows with depth. One small bed is too noisy to show it
-    reliably (a few grains carry the rod tips: in 1 of 9 beds tried, 2026-12-13, the deeper half
+    reliably (a few grains carry the rod tips: in 1 of 14 beds tried, 2026-12-13, the deeper half
     of the burial was only 4 % above the shallower half), so the trend is tested on five
     independent beds together: the mean force over the deeper half of each burial against the
     mean over its shallower half. A force growing linearly from zero at the surface gives a ratio
-    of about 2.4 (half means at about 0.65 and 1.55 cm); no growth gives 1. The nine beds tried
-    gave 1.04-3.2 one by one, about 2 on average."""
+    of about 2.4 (half means at about 0.65 and 1.55 cm); no growth gives 1. The 14 beds tried
+    (two engine builds, fill seeds 2-6, full or insertion-only runs) gave 1.04-3.2 one by one,
+    2.0 on average."""
     _, summary, _ = three_rod_run
     shallow, deep = [], []
     for depth, force in insertion_realizations:

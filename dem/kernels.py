@@ -32,12 +32,13 @@ STATUS_NONFINITE = 2
 #: pair_out rows: one per cross-block pair, ordered by j (``jslot``; -1 for pairs within a block);
 #: columns: force on i (0:3; j receives minus this), torque on j (3:6)
 PAIR_OUT_COLS = 6
+#: cand_out columns: force on the wall (0:3), torque on the wall's tool about its reference (3:6)
+
 #: LLVM fast-math flags of the two force kernels (pair forces, gather with the walls): fused
 #: multiply-add, reciprocals, approximate functions, reassociation, no signed zeros. They change
 #: the rounding, not the determinism (each kernel is one compiled code whatever the thread count).
 #: Never "nnan"/"ninf": the engine's NaN checks must stay (``kick_drift`` has no fast math)
 FORCE_FASTMATH = {"contract", "arcp", "afn", "reassoc", "nsz"}
-#: cand_out columns: force on the wall (0:3), torque on the wall's tool about its reference (3:6)
 
 
 @njit(cache=True, parallel=True, fastmath=FORCE_FASTMATH)

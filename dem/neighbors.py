@@ -64,26 +64,22 @@ def bin_particles(pos, lo, cell_size, dims):
     return cell_of, cell_start, order
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def outside_domain(pos, lo, hi):
     """Particles to drop at a rebuild: ``(first_nonfinite, outside)`` where ``first_nonfinite``
     is the lowest index whose position is not finite (-1 if none) and ``outside[i]`` is 1 when
     particle i lies beyond the box [lo, hi] (m) on some axis."""
     n = pos.shape[0]
     outside = np.zeros(n, dtype=np.int8)
-    nonfinite = np.zeros(n, dtype=np.int8)
-    for i in prange(n):
+    first = -1
+    for i in range(n):
         for a in range(3):
             x = pos[i, a]
             if not math.isfinite(x):
-                nonfinite[i] = 1
+                if first < 0:
+                    first = i
             elif x < lo[a] or x > hi[a]:
                 outside[i] = 1
-    first = -1
-    for i in range(n):
-        if nonfinite[i] != 0:
-            first = i
-            break
     return first, outside
 
 

@@ -12,6 +12,14 @@ gather then adds, per particle, its cross-block rows in order and its wall conta
 order). Results are bitwise identical for any thread count; they depend on the pair blocks, which
 follow from the positions at the last list rebuild (saved in checkpoints).
 
+Indices: the hot loops index with unsigned integers (``np.uint64``) where the value cannot be
+negative (pair rows p, partners j, cross-block rows q in the pair kernel, wall candidates c,
+material ids). Numba then emits no negative-index wraparound for each array access; the
+arithmetic is unchanged and so are the results, bit for bit. Never mix such an index with a
+signed one in arithmetic or a comparison (Numba makes that float64): compare the signed copy
+(``j_signed < end``). The gather's sum over cross rows keeps its signed loop: with reassociation
+allowed, LLVM orders that sum differently in the unsigned form, which changes the rounding.
+
 Integration (velocity Verlet, as LIGGGHTS ``nve/sphere``): half kick v += F dt/(2m), drift
 x += v dt, forces at the new positions from the half-step velocities, half kick.
 """
@@ -67,7 +75,7 @@ def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_st
             zi = pos[i, 2]
             ri = rad[i]
             mi = mass[i]
-            mati = mat[i]
+            mati = np.uint64(mat[i])
             # i's velocities in locals: the stores below could alias them for all the compiler
             # knows, which would reload them for every pair
             vix = vel[i, 0]
@@ -83,8 +91,9 @@ def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_st
             tx = torque[i, 0]
             ty = torque[i, 1]
             tz = torque[i, 2]
-            for p in range(pair_start[i], pair_start[i + 1]):
-                j = pair_j[p]
+            for p in range(np.uint64(pair_start[i]), np.uint64(pair_start[i + 1])):
+                j_signed = pair_j[p]
+                j = np.uint64(j_signed)
                 dx = xi - pos[j, 0]
                 dy = yi - pos[j, 1]
                 dz = zi - pos[j, 2]
@@ -98,7 +107,7 @@ def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_st
                         q = jslot[p]
                         if q >= 0:
                             for k in range(6):
-                                out[q, k] = 0.0
+                                out[np.uint64(q), k] = 0.0
                         active[p] = 0
                     continue
                 active[p] = 1
@@ -126,7 +135,7 @@ def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_st
                 r_eff = ri * rad[j] / rsum
                 m_eff = mi * mass[j] / (mi + mass[j])
                 fn, ftx, fty, ftz, mrx, mry, mrz, b = contact_force(
-                    table, mati, mat[j], delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, r_eff, m_eff,
+                    table, mati, np.uint64(mat[j]), delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, r_eff, m_eff,
                     dt, hist, p, bond_state, bond_ref)
                 nbroken += b
                 cfx = fn * nx + ftx
@@ -143,7 +152,7 @@ def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_st
                 tx += tix + mrx
                 ty += tiy + mry
                 tz += tiz + mrz
-                if j < end:
+                if j_signed < end:
                     force[j, 0] -= cfx
                     force[j, 1] -= cfy
                     force[j, 2] -= cfz
@@ -151,7 +160,7 @@ def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_st
                     torque[j, 1] += ratio * tiy - mry
                     torque[j, 2] += ratio * tiz - mrz
                 else:
-                    q = jslot[p]
+                    q = np.uint64(jslot[p])
                     out[q, 0] = cfx
                     out[q, 1] = cfy
                     out[q, 2] = cfz
@@ -218,8 +227,9 @@ def gather_forces(pos, vel, omg, rad, mass, mat, force, torque, local_damping, j
                 tx += pair_out[q, 3]
                 ty += pair_out[q, 4]
                 tz += pair_out[q, 5]
-            for c in range(cand_start[i], cand_start[i + 1]):
-                k = cand_prim[c]
+            for c_signed in range(cand_start[i], cand_start[i + 1]):
+                c = np.uint64(c_signed)
+                k = np.uint64(cand_prim[c])
                 for a in range(6):
                     cand_out[c, a] = 0.0
                 if prim_active[k] == 0:
@@ -237,7 +247,7 @@ def gather_forces(pos, vel, omg, rad, mass, mat, force, torque, local_damping, j
                 cpy = pos[i, 1] - dist * ny
                 cpz = pos[i, 2] - dist * nz
                 if prim_group[k] >= 0:
-                    if _mesh_duplicate(i, c, cand_start, cand_prim, ptypes, world, prim_group,
+                    if _mesh_duplicate(i, c_signed, cand_start, cand_prim, ptypes, world, prim_group,
                                        prim_active, rad, pos, cpx, cpy, cpz, dist, 1e-9 + 1e-6 * rad[i]):
                         for a in range(6):
                             cand_hist[c, a] = 0.0
@@ -270,7 +280,7 @@ def gather_forces(pos, vel, omg, rad, mass, mat, force, torque, local_damping, j
                 vy = vel[i, 1] - li * ciy - wvy
                 vz = vel[i, 2] - li * ciz - wvz
                 fn, ftx, fty, ftz, mrx, mry, mrz, _b = contact_force(
-                    table, mat[i], prim_mat[k], delta, nx, ny, nz, vx, vy, vz,
+                    table, np.uint64(mat[i]), np.uint64(prim_mat[k]), delta, nx, ny, nz, vx, vy, vz,
                     omg[i, 0] - wwx, omg[i, 1] - wwy, omg[i, 2] - wwz, rad[i], mass[i], dt,
                     cand_hist, c, empty_b, empty_r)
                 cfx = fn * nx + ftx

@@ -150,7 +150,8 @@ def half_pair_list(pos, rad, skin, cell_of, cell_start, dims):
                         first = cell_start[c]
                         if first <= i:
                             first = i + 1  # own cell: only the particles after i
-                        for j in range(first, cell_start[c + 1]):
+                        # unsigned j: no negative-index wraparound on its loads
+                        for j in range(np.uint64(first), np.uint64(cell_start[c + 1])):
                             ddx = xi - pos[j, 0]
                             ddy = yi - pos[j, 1]
                             ddz = zi - pos[j, 2]

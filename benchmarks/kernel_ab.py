@@ -32,8 +32,8 @@ def import_other(checkout: str):
     init = os.path.join(checkout, "dem", "__init__.py")
     if not os.path.isfile(init):
         raise SystemExit(f"--other must be a checkout holding dem/__init__.py, got {checkout}")
-    spec = importlib.util.spec_from_file_location("dem_other", init,
-                                                  submodule_search_locations=[os.path.dirname(init)])
+    spec = importlib.util.spec_from_file_location(
+        "dem_other", init, submodule_search_locations=[os.path.dirname(init)])
     pkg = importlib.util.module_from_spec(spec)
     sys.modules["dem_other"] = pkg
     spec.loader.exec_module(pkg)
@@ -43,7 +43,8 @@ def import_other(checkout: str):
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--other", required=True, help="path of the checkout to compare against")
-    ap.add_argument("--ckpt", required=True, help="checkpoint of a settled bed (step_rate.py --make)")
+    ap.add_argument("--ckpt", required=True,
+                    help="checkpoint of a settled bed (step_rate.py --make)")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--reps", type=int, default=30)
     ap.add_argument("--calls", type=int, default=10, help="pair-kernel calls per repetition")
@@ -102,7 +103,8 @@ def main(argv=None) -> None:
     same = all(np.array_equal(p, q) for p, q in zip(bits["this"], bits["other"]))
     out = {"particles": sim.n_particles, "threads": a.threads, "reps": a.reps,
            "same_bits": same, "other": os.path.abspath(a.other)}
-    for label, fn, count in (("pair_kernel_ms", pair_calls, a.calls), ("advance_step_ms", steps, a.steps)):
+    for label, fn, count in (("pair_kernel_ms", pair_calls, a.calls),
+                             ("advance_step_ms", steps, a.steps)):
         times = {"this": [], "other": []}
         for r in range(a.reps):
             order = ("this", "other") if r % 2 == 0 else ("other", "this")

@@ -135,8 +135,8 @@ def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_st
                 r_eff = ri * rad[j] / rsum
                 m_eff = mi * mass[j] / (mi + mass[j])
                 fn, ftx, fty, ftz, mrx, mry, mrz, b = contact_force(
-                    table, mati, np.uint64(mat[j]), delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, r_eff, m_eff,
-                    dt, hist, p, bond_state, bond_ref)
+                    table, mati, np.uint64(mat[j]), delta, nx, ny, nz, vx, vy, vz, wx, wy, wz,
+                    r_eff, m_eff, dt, hist, p, bond_state, bond_ref)
                 nbroken += b
                 cfx = fn * nx + ftx
                 cfy = fn * ny + fty
@@ -247,8 +247,9 @@ def gather_forces(pos, vel, omg, rad, mass, mat, force, torque, local_damping, j
                 cpy = pos[i, 1] - dist * ny
                 cpz = pos[i, 2] - dist * nz
                 if prim_group[k] >= 0:
-                    if _mesh_duplicate(i, c_signed, cand_start, cand_prim, ptypes, world, prim_group,
-                                       prim_active, rad, pos, cpx, cpy, cpz, dist, 1e-9 + 1e-6 * rad[i]):
+                    if _mesh_duplicate(i, c_signed, cand_start, cand_prim, ptypes, world,
+                                       prim_group, prim_active, rad, pos, cpx, cpy, cpz, dist,
+                                       1e-9 + 1e-6 * rad[i]):
                         for a in range(6):
                             cand_hist[c, a] = 0.0
                         continue

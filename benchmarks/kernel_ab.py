@@ -53,6 +53,8 @@ def main(argv=None) -> None:
     for name in ("threads", "reps", "calls", "steps"):
         if getattr(a, name) < 1:
             raise SystemExit(f"--{name} must be >= 1, got {getattr(a, name)}")
+    if not os.path.isfile(a.ckpt):
+        raise SystemExit(f"--ckpt must be an existing checkpoint file, got {a.ckpt}")
     import numba
     from dem import kernels as this
     from dem.io import load_checkpoint

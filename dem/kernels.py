@@ -227,6 +227,7 @@ def gather_forces(pos, vel, omg, rad, mass, mat, force, torque, local_damping, j
                 tx += pair_out[q, 3]
                 ty += pair_out[q, 4]
                 tz += pair_out[q, 5]
+            mati = np.uint64(mat[i])
             for c_signed in range(cand_start[i], cand_start[i + 1]):
                 c = np.uint64(c_signed)
                 k = np.uint64(cand_prim[c])
@@ -281,7 +282,7 @@ def gather_forces(pos, vel, omg, rad, mass, mat, force, torque, local_damping, j
                 vy = vel[i, 1] - li * ciy - wvy
                 vz = vel[i, 2] - li * ciz - wvz
                 fn, ftx, fty, ftz, mrx, mry, mrz, _b = contact_force(
-                    table, np.uint64(mat[i]), np.uint64(prim_mat[k]), delta, nx, ny, nz, vx, vy, vz,
+                    table, mati, np.uint64(prim_mat[k]), delta, nx, ny, nz, vx, vy, vz,
                     omg[i, 0] - wwx, omg[i, 1] - wwy, omg[i, 2] - wwz, rad[i], mass[i], dt,
                     cand_hist, c, empty_b, empty_r)
                 cfx = fn * nx + ftx

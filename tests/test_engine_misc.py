@@ -169,7 +169,7 @@ def test_wall_candidates_match_brute_force_for_bounded_and_unbounded_planes():
         walls.add(geometry.PLANE, [row], 0)
     walls.add_mesh(np.array([[[0.02, 0.02, 0.05], [0.07, 0.02, 0.05], [0.02, 0.07, 0.09]]]), 0)
     grid = CellGrid(lo, hi, 2 * rad.max() + skin)
-    _, cell_start, order = bin_particles(pos, lo, grid.cell_size, grid.dims)
+    order = bin_particles(pos, lo, grid.cell_size, grid.dims)[2]
     pos, rad = pos[order], rad[order]
     cell_of, cell_start, _ = bin_particles(pos, lo, grid.cell_size, grid.dims)
     cp, ck = wall_candidates(pos, rad, skin, walls.ptypes, walls.world, walls.active, lo,

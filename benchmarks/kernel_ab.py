@@ -12,7 +12,8 @@ the state is taken just after one), alternating which version goes first. It pri
 time of each (ms), the ratio of the bests and the median of the paired ratios (other / this:
 above 1 means this checkout is faster), and whether both versions gave the same bits.
 
-Both checkouts must share the kernels' signatures and array layouts (true since the pair blocks).
+Both checkouts must share the kernels' array layouts (true since the pair blocks); the pair
+kernel is called with or without the pairs' rows ``pair_i``, whichever its signature takes.
 """
 from __future__ import annotations
 
@@ -68,7 +69,7 @@ def main(argv=None) -> None:
     numba.set_num_threads(min(a.threads, numba.config.NUMBA_NUM_THREADS))
     state, pairs, cands, prims = sim._kernel_args()
     pos, vel, omg, force, torque, rad, mass = state[:7]
-    pair_start, _, pair_j, _, jslot, hist, bond_state, bond_ref, pair_out, active, blocks = pairs
+    pair_start, pair_i, pair_j, _, jslot, hist, bond_state, bond_ref, pair_out, active, blocks = pairs
     R, x, v, w, disp = sim._tool_arrays(sim.time, a.steps)
     nt = len(sim.tools)
     params = np.array([*sim.gravity, sim.local_damping, (0.5 * sim.skin) ** 2])
@@ -82,8 +83,10 @@ def main(argv=None) -> None:
             arr[...] = keep
 
     def pair_calls(k):
+        # the pair kernel takes the pairs' rows (pair_i) since the chunked passes
+        rows = (pair_i,) if "pair_i" in k.pair_forces.py_func.__code__.co_varnames else ()
         for _ in range(a.calls):
-            k.pair_forces(pos, vel, omg, rad, mass, state[9], pair_start, pair_j, hist,
+            k.pair_forces(pos, vel, omg, rad, mass, state[9], pair_start, *rows, pair_j, hist,
                           bond_state, bond_ref, sim._table, sim.dt, pair_out, jslot, active,
                           gravity, force, torque, blocks)
 

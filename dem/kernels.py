@@ -2,12 +2,14 @@
 
 Determinism: the particles are cut into a fixed number of pair blocks (consecutive index ranges
 of about equal cost, :data:`neighbors.PAIR_BLOCKS`, never the thread count). The pair kernel
-walks each block's half list row by row (particle i, partners j > i in increasing order): i's side
-of a pair is summed into i's running total, and the reaction goes straight into ``force[j]`` /
-``torque[j]`` when j lies in the same block, else into the pair's own row ``jslot[p]`` of
-``pair_out`` (rows ordered by j, so each particle's cross-block reactions are contiguous; a pair
-that stops touching zeroes its row once). A block is walked by one thread, in index order, and
-no two blocks write the same particle, so each particle's in-block sum has one fixed order. The
+takes each block's pairs in half-list order (row i, partners j > i in increasing order): i's side
+of a pair is added to ``force[i]`` / ``torque[i]``, and the reaction goes straight into
+``force[j]`` / ``torque[j]`` when j lies in the same block, else into the pair's own row
+``jslot[p]`` of ``pair_out`` (rows ordered by j, so each particle's cross-block reactions are
+contiguous; a pair that stops touching zeroes its row once). A block is done by one thread, in
+pair order, and no two blocks write the same particle, so each particle's in-block sum has one
+fixed order (the kernel computes the contacts of a chunk of pairs before it adds them, in that
+order: see :func:`pair_forces`). The
 gather then adds, per particle, its cross-block rows in order and its wall contacts (candidate
 order). Results are bitwise identical for any thread count; they depend on the pair blocks, which
 follow from the positions at the last list rebuild (saved in checkpoints).
@@ -49,130 +51,205 @@ PAIR_OUT_COLS = 6
 FORCE_FASTMATH = {"contract", "arcp", "afn", "reassoc", "nsz"}
 
 
+#: listed pairs per chunk of the pair kernel (its per-contact buffers stay in the L1/L2 cache)
+PAIR_CHUNK = 512
+#: per-contact geometry of a chunk: unit normal n (0:3, from j to i), overlap (3), relative
+#: velocity of the contact points (4:7), omega_i - omega_j (7:10), R* (10), m* (11), lever arms
+#: li, lj from the centres to the contact point (12, 13)
+GEO_COLS = 14
+#: per-contact results of a chunk: force on i (0:3; j receives minus it), torque on i (3:6),
+#: torque on j (6:9)
+RES_COLS = 9
+
+
+@njit(cache=True, inline="always")
+def _pair_geometry(i, j, pos, vel, omg, rad, mass, geo, blk, t):
+    """Geometry and kinematics of the touching pair (i, j) into ``geo[blk, t]`` (see
+    :data:`GEO_COLS`)."""
+    dx = pos[i, 0] - pos[j, 0]
+    dy = pos[i, 1] - pos[j, 1]
+    dz = pos[i, 2] - pos[j, 2]
+    d2 = dx * dx + dy * dy + dz * dz
+    ri = rad[i]
+    rj = rad[j]
+    rsum = ri + rj
+    d = math.sqrt(d2)
+    inv_d = 1.0 / d
+    nx = dx * inv_d
+    ny = dy * inv_d
+    nz = dz * inv_d
+    delta = rsum - d
+    li = ri - 0.5 * delta
+    lj = rj - 0.5 * delta
+    wix = omg[i, 0]
+    wiy = omg[i, 1]
+    wiz = omg[i, 2]
+    wjx = omg[j, 0]
+    wjy = omg[j, 1]
+    wjz = omg[j, 2]
+    # omega x n for both particles; contact point is x_i - li n and x_j + lj n
+    cix = wiy * nz - wiz * ny
+    ciy = wiz * nx - wix * nz
+    ciz = wix * ny - wiy * nx
+    cjx = wjy * nz - wjz * ny
+    cjy = wjz * nx - wjx * nz
+    cjz = wjx * ny - wjy * nx
+    mi = mass[i]
+    mj = mass[j]
+    geo[blk, t, 0] = nx
+    geo[blk, t, 1] = ny
+    geo[blk, t, 2] = nz
+    geo[blk, t, 3] = delta
+    geo[blk, t, 4] = vel[i, 0] - li * cix - vel[j, 0] - lj * cjx
+    geo[blk, t, 5] = vel[i, 1] - li * ciy - vel[j, 1] - lj * cjy
+    geo[blk, t, 6] = vel[i, 2] - li * ciz - vel[j, 2] - lj * cjz
+    geo[blk, t, 7] = wix - wjx
+    geo[blk, t, 8] = wiy - wjy
+    geo[blk, t, 9] = wiz - wjz
+    geo[blk, t, 10] = ri * rj / rsum
+    geo[blk, t, 11] = mi * mj / (mi + mj)
+    geo[blk, t, 12] = li
+    geo[blk, t, 13] = lj
+
+
+@njit(cache=True, inline="always")
+def _pair_law(mi, mj, p, geo, hist, bond_state, bond_ref, table, dt, res, blk, t):
+    """Contact law of pair p (materials mi, mj) from ``geo[blk, t]`` into ``res[blk, t]`` (see
+    :data:`RES_COLS`); advances the pair's history. Returns 1 when its bond broke, else 0."""
+    nx = geo[blk, t, 0]
+    ny = geo[blk, t, 1]
+    nz = geo[blk, t, 2]
+    li = geo[blk, t, 12]
+    fn, ftx, fty, ftz, mrx, mry, mrz, broke = contact_force(
+        table, mi, mj, geo[blk, t, 3], nx, ny, nz, geo[blk, t, 4], geo[blk, t, 5],
+        geo[blk, t, 6], geo[blk, t, 7], geo[blk, t, 8], geo[blk, t, 9], geo[blk, t, 10],
+        geo[blk, t, 11], dt, hist, p, bond_state, bond_ref)
+    # torque on i from the tangential force at -li n: (-li n) x Ft; j's lever is lj
+    tix = -li * (ny * ftz - nz * fty)
+    tiy = -li * (nz * ftx - nx * ftz)
+    tiz = -li * (nx * fty - ny * ftx)
+    ratio = geo[blk, t, 13] / li
+    res[blk, t, 0] = fn * nx + ftx
+    res[blk, t, 1] = fn * ny + fty
+    res[blk, t, 2] = fn * nz + ftz
+    res[blk, t, 3] = tix + mrx
+    res[blk, t, 4] = tiy + mry
+    res[blk, t, 5] = tiz + mrz
+    res[blk, t, 6] = ratio * tix - mrx
+    res[blk, t, 7] = ratio * tiy - mry
+    res[blk, t, 8] = ratio * tiz - mrz
+    return broke
+
+
 @njit(cache=True, parallel=True, fastmath=FORCE_FASTMATH)
-def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist, bond_state, bond_ref,
-                table, dt, out, jslot, active, gravity, force, torque, blocks):
+def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_i, pair_j, hist, bond_state,
+                bond_ref, table, dt, out, jslot, active, gravity, force, torque, blocks):
     """Gravity and every listed pair's forces into ``force``/``torque``: i's side and the
     reactions on partners j of the same pair block; the reactions on partners of a later block
     into ``out[jslot[p]]`` (see the module docstring). Returns the number of bonds that broke.
 
     ``blocks`` holds the pair-block boundaries (:func:`neighbors.pair_blocks`); each block is one
-    prange iteration. ``active[p]`` = 1 when the pair interacted at the last step; pairs that are
-    apart skip all writes except, when they separate, the ones that clear their history and zero
-    their row."""
+    prange iteration. ``pair_i[p]`` is the row (particle i) of pair p. ``active[p]`` = 1 when the
+    pair interacted at the last step; pairs that are apart skip all writes except, when they
+    separate, the ones that clear their history and zero their row.
+
+    A block's pairs (a contiguous range of the half list) go in chunks of :data:`PAIR_CHUNK`
+    listed pairs, in passes:
+
+    1. the distance test of every pair of the chunk, coded per pair (bit 0: touching or bonded,
+       bit 1: separated at this step) in a loop without branches, which the compiler turns into
+       vector instructions; then the touching and the separated pairs are noted in pair order;
+    2. the geometry of every touching pair, then its contact law (independent contacts: two
+       short chains of dependent operations per contact, which the processor overlaps);
+    3. the sums into the particles, in pair order: the same sums, in the same order, as a walk
+       of the half list row by row.
+    """
     has_bonds = bond_state.shape[0] > 0
     nbroken = 0
-    for blk in prange(blocks.shape[0] - 1):
+    nblocks = blocks.shape[0] - 1
+    # each block's chunk buffers (allocated here: an allocation inside the parallel loop would
+    # make Numba count references in it, at every contact)
+    code = np.empty((nblocks, PAIR_CHUNK), dtype=np.int8)
+    noted_p = np.empty((nblocks, PAIR_CHUNK), dtype=np.uint64)
+    separated = np.empty((nblocks, PAIR_CHUNK), dtype=np.uint64)
+    geo = np.empty((nblocks, PAIR_CHUNK, GEO_COLS))
+    res = np.empty((nblocks, PAIR_CHUNK, RES_COLS))
+    for blk in prange(nblocks):
         first = blocks[blk]
         end = blocks[blk + 1]
         for i in range(first, end):
             for a in range(3):
                 force[i, a] = mass[i] * gravity[a]
                 torque[i, a] = 0.0
-        for i in range(first, end):
-            xi = pos[i, 0]
-            yi = pos[i, 1]
-            zi = pos[i, 2]
-            ri = rad[i]
-            mi = mass[i]
-            mati = np.uint64(mat[i])
-            # i's velocities in locals: the stores below could alias them for all the compiler
-            # knows, which would reload them for every pair
-            vix = vel[i, 0]
-            viy = vel[i, 1]
-            viz = vel[i, 2]
-            wix = omg[i, 0]
-            wiy = omg[i, 1]
-            wiz = omg[i, 2]
-            # gravity and the reactions from the block's earlier rows
-            fx = force[i, 0]
-            fy = force[i, 1]
-            fz = force[i, 2]
-            tx = torque[i, 0]
-            ty = torque[i, 1]
-            tz = torque[i, 2]
-            for p in range(np.uint64(pair_start[i]), np.uint64(pair_start[i + 1])):
+        block_end = np.uint64(pair_start[end])
+        for chunk_start in range(np.uint64(pair_start[first]), block_end, np.uint64(PAIR_CHUNK)):
+            chunk_end = min(chunk_start + np.uint64(PAIR_CHUNK), block_end)
+            # pass 1: distance tests, then the noted pairs
+            for p in range(chunk_start, chunk_end):
+                i = np.uint64(pair_i[p])
+                j = np.uint64(pair_j[p])
+                dx = pos[i, 0] - pos[j, 0]
+                dy = pos[i, 1] - pos[j, 1]
+                dz = pos[i, 2] - pos[j, 2]
+                rsum = rad[i] + rad[j]
+                touch = np.int8(dx * dx + dy * dy + dz * dz < rsum * rsum)
+                if has_bonds:
+                    touch |= np.int8(bond_state[p] == 1)
+                code[blk, p - chunk_start] = touch | ((active[p] & (1 - touch)) << 1)
+                active[p] = touch
+            count = 0
+            nsep = 0
+            for p in range(chunk_start, chunk_end):
+                c = code[blk, p - chunk_start]
+                noted_p[blk, count] = p
+                count += c & 1
+                separated[blk, nsep] = p
+                nsep += c >> 1
+            # a pair that separated clears its history and its reaction row once
+            for s in range(nsep):
+                p = separated[blk, s]
+                for k in range(6):
+                    hist[p, k] = 0.0
+                q = jslot[p]
+                if q >= 0:
+                    for k in range(6):
+                        out[np.uint64(q), k] = 0.0
+            # pass 2: the contacts' geometry, then their law
+            for t in range(count):
+                p = noted_p[blk, t]
+                _pair_geometry(np.uint64(pair_i[p]), np.uint64(pair_j[p]), pos, vel, omg, rad,
+                               mass, geo, blk, t)
+            for t in range(count):
+                p = noted_p[blk, t]
+                nbroken += _pair_law(np.uint64(mat[pair_i[p]]), np.uint64(mat[pair_j[p]]), p,
+                                     geo, hist, bond_state, bond_ref, table, dt, res, blk, t)
+            # pass 3: the sums, in pair order
+            for t in range(count):
+                p = noted_p[blk, t]
+                i = np.uint64(pair_i[p])
                 j_signed = pair_j[p]
                 j = np.uint64(j_signed)
-                dx = xi - pos[j, 0]
-                dy = yi - pos[j, 1]
-                dz = zi - pos[j, 2]
-                d2 = dx * dx + dy * dy + dz * dz
-                rsum = ri + rad[j]
-                intact = has_bonds and bond_state[p] == 1
-                if d2 >= rsum * rsum and not intact:
-                    if active[p] != 0:
-                        for k in range(6):
-                            hist[p, k] = 0.0
-                        q = jslot[p]
-                        if q >= 0:
-                            for k in range(6):
-                                out[np.uint64(q), k] = 0.0
-                        active[p] = 0
-                    continue
-                active[p] = 1
-                d = math.sqrt(d2)
-                inv_d = 1.0 / d
-                nx = dx * inv_d
-                ny = dy * inv_d
-                nz = dz * inv_d
-                delta = rsum - d
-                li = ri - 0.5 * delta
-                lj = rad[j] - 0.5 * delta
-                # omega x n for both particles; contact point is x_i - li n and x_j + lj n
-                cix = wiy * nz - wiz * ny
-                ciy = wiz * nx - wix * nz
-                ciz = wix * ny - wiy * nx
-                cjx = omg[j, 1] * nz - omg[j, 2] * ny
-                cjy = omg[j, 2] * nx - omg[j, 0] * nz
-                cjz = omg[j, 0] * ny - omg[j, 1] * nx
-                vx = vix - li * cix - vel[j, 0] - lj * cjx
-                vy = viy - li * ciy - vel[j, 1] - lj * cjy
-                vz = viz - li * ciz - vel[j, 2] - lj * cjz
-                wx = wix - omg[j, 0]
-                wy = wiy - omg[j, 1]
-                wz = wiz - omg[j, 2]
-                r_eff = ri * rad[j] / rsum
-                m_eff = mi * mass[j] / (mi + mass[j])
-                fn, ftx, fty, ftz, mrx, mry, mrz, b = contact_force(
-                    table, mati, np.uint64(mat[j]), delta, nx, ny, nz, vx, vy, vz, wx, wy, wz,
-                    r_eff, m_eff, dt, hist, p, bond_state, bond_ref)
-                nbroken += b
-                cfx = fn * nx + ftx
-                cfy = fn * ny + fty
-                cfz = fn * nz + ftz
-                # torque on i from the tangential force at -li n: (-li n) x Ft; j's lever is lj
-                tix = -li * (ny * ftz - nz * fty)
-                tiy = -li * (nz * ftx - nx * ftz)
-                tiz = -li * (nx * fty - ny * ftx)
-                ratio = lj / li
-                fx += cfx
-                fy += cfy
-                fz += cfz
-                tx += tix + mrx
-                ty += tiy + mry
-                tz += tiz + mrz
+                force[i, 0] += res[blk, t, 0]
+                force[i, 1] += res[blk, t, 1]
+                force[i, 2] += res[blk, t, 2]
+                torque[i, 0] += res[blk, t, 3]
+                torque[i, 1] += res[blk, t, 4]
+                torque[i, 2] += res[blk, t, 5]
                 if j_signed < end:
-                    force[j, 0] -= cfx
-                    force[j, 1] -= cfy
-                    force[j, 2] -= cfz
-                    torque[j, 0] += ratio * tix - mrx
-                    torque[j, 1] += ratio * tiy - mry
-                    torque[j, 2] += ratio * tiz - mrz
+                    force[j, 0] -= res[blk, t, 0]
+                    force[j, 1] -= res[blk, t, 1]
+                    force[j, 2] -= res[blk, t, 2]
+                    torque[j, 0] += res[blk, t, 6]
+                    torque[j, 1] += res[blk, t, 7]
+                    torque[j, 2] += res[blk, t, 8]
                 else:
                     q = np.uint64(jslot[p])
-                    out[q, 0] = cfx
-                    out[q, 1] = cfy
-                    out[q, 2] = cfz
-                    out[q, 3] = ratio * tix - mrx
-                    out[q, 4] = ratio * tiy - mry
-                    out[q, 5] = ratio * tiz - mrz
-            force[i, 0] = fx
-            force[i, 1] = fy
-            force[i, 2] = fz
-            torque[i, 0] = tx
-            torque[i, 1] = ty
-            torque[i, 2] = tz
+                    out[q, 0] = res[blk, t, 0]
+                    out[q, 1] = res[blk, t, 1]
+                    out[q, 2] = res[blk, t, 2]
+                    out[q, 3] = res[blk, t, 6]
+                    out[q, 4] = res[blk, t, 7]
+                    out[q, 5] = res[blk, t, 8]
     return nbroken
 
 
@@ -386,7 +463,7 @@ def prime_forces(state, pairs, cands, prims, tools, table, params, counters):
     ptypes, body, world, prim_mat, prim_owner, prim_group, prim_active = prims
     tool_R, tool_x, tool_v, tool_w, tool_disp, tool_last, tool_total = tools
     update_tool_primitives(ptypes, body, world, prim_owner, tool_R[0], tool_x[0])
-    counters[0] += pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist,
+    counters[0] += pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_i, pair_j, hist,
                                bond_state, bond_ref, table, 0.0, pair_out, jslot, active,
                                params[0:3], force, torque, pair_blocks)
     gather_forces(pos, vel, omg, rad, mass, mat, force, torque, params[3], jstart, pair_out,
@@ -424,7 +501,7 @@ def advance(nsteps, resume_after_rebuild, dt, state, pairs, cands, prims, tools,
             if tool_disp[s] > half_skin:
                 return s, STATUS_REBUILD, -1
         update_tool_primitives(ptypes, body, world, prim_owner, tool_R[s], tool_x[s])
-        counters[0] += pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_j, hist,
+        counters[0] += pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_i, pair_j, hist,
                                    bond_state, bond_ref, table, dt, pair_out, jslot, active,
                                    gravity, force, torque, pair_blocks)
         gather_forces(pos, vel, omg, rad, mass, mat, force, torque, local_damping, jstart,

@@ -83,6 +83,18 @@ def outside_domain(pos, lo, hi):
     return first, outside
 
 
+def cell_axes(pos) -> np.ndarray:
+    """The axes of the cell numbering, fastest-varying first: by increasing extent of the
+    particles (ties by axis index). Particles are sorted by cell and the pair blocks are
+    consecutive index ranges, so the blocks become slabs across the slowest axis; across the
+    longest extent the slabs are thickest and the fewest pairs cross from one block to the next
+    (the settled 20k bed, 10 x 10 x 1.4 cm: slabs across x instead of z, 6 % of the listed pairs
+    instead of 25 %, whose reactions the gather adds afterwards)."""
+    if pos.shape[0] == 0:
+        return np.arange(3)
+    return np.argsort(pos.max(axis=0) - pos.min(axis=0), kind="stable")
+
+
 @njit(cache=True)
 def _cell_coords(c, dims):
     cx = c % dims[0]

@@ -194,7 +194,12 @@ def test_zone_run_agrees_with_the_whole_bed_and_a_tight_one_does_not(bed, three_
     x2.0: the peaks of this 1,300-grain bed are noisy); a 20 mm shell that leaves nothing out
     x1.14 (peak x1.17). Control: a 5 mm zone (about one grain) squeezes the soil against the
     rigid shell, x2.9 (peak x21). How far
-    the zone must reach in a wide bed is the subject of studies/anchor_zone (much further)."""
+    the zone must reach in a wide bed is the subject of studies/anchor_zone (much further).
+
+    The ratio is one realisation's: over 12 beds (fill seeds 2-9 on this engine, 2-5 on the one
+    before the cell-axis order; 2026-12-13) the 15 mm zone gave x1.23 +- 0.14 (x0.99 to x1.47) of
+    the whole bed's mean holding force, so the band is +-50 %; the 5 mm zone (6 beds) gave
+    x1.50 to x5.2 (mean) and x9 to x33 (peak)."""
     _, full, _ = three_rod_run
     runs = {}
     for margin in (0.015, 0.005):
@@ -207,7 +212,7 @@ def test_zone_run_agrees_with_the_whole_bed_and_a_tight_one_does_not(bed, three_
     assert z["active"] + z["fixed_shell"] + z["excluded"] == s["bed_particles"] == full["particles"]
     assert z["fixed_shell"] > 0 and z["excluded"] > 0
     assert s["particles"] == z["active"] + z["fixed_shell"]
-    assert s["mean_holding_N"] == pytest.approx(full["mean_holding_N"], rel=0.35)
+    assert s["mean_holding_N"] == pytest.approx(full["mean_holding_N"], rel=0.5)
     tight = runs[0.005]
     assert tight["mean_holding_N"] > 1.4 * full["mean_holding_N"]
     assert tight["peak_holding_N"] > 2.5 * full["peak_holding_N"]

@@ -157,8 +157,9 @@ def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_i, pair_j, hist,
     listed pairs, in passes:
 
     1. the distance test of every pair of the chunk, coded per pair (bit 0: touching or bonded,
-       bit 1: separated at this step) in a loop without branches, which the compiler turns into
-       vector instructions; then the touching and the separated pairs are noted in pair order;
+       bit 1: separated at this step) in a loop with no branch on the data (about a third of the
+       listed pairs touch, in no pattern: a branch on it was mispredicted often); then the
+       touching and the separated pairs are noted in pair order;
     2. the geometry of every touching pair, then its contact law (independent contacts: two
        short chains of dependent operations per contact, which the processor overlaps);
     3. the sums into the particles, in pair order: the same sums, in the same order, as a walk

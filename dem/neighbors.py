@@ -88,8 +88,9 @@ def cell_axes(pos) -> np.ndarray:
     particles (ties by axis index). Particles are sorted by cell and the pair blocks are
     consecutive index ranges, so the blocks become slabs across the slowest axis; across the
     longest extent the slabs are thickest and the fewest pairs cross from one block to the next
-    (the settled 20k bed, 10 x 10 x 1.4 cm: slabs across x instead of z, 6 % of the listed pairs
-    instead of 25 %, whose reactions the gather adds afterwards)."""
+    (the settled 20k bed, 10 x 10 x 1.4 cm: slabs across x instead of z, and 2,983 of its 87,333
+    listed pairs cross, 3.4 %, instead of 21,383, 24.5 %: their reactions the gather adds
+    afterwards)."""
     if pos.shape[0] == 0:
         return np.arange(3)
     return np.argsort(pos.max(axis=0) - pos.min(axis=0), kind="stable")
@@ -289,7 +290,8 @@ WORK_BLOCKS = 64
 #: pair blocks of the pair kernel: reactions within a block are summed in place, so the blocks
 #: fix the order of the sums and must not depend on the thread count. Few blocks keep most pairs
 #: within one: 4 blocks leave 4 % of the pairs across on the 100k bed (25 % on the 20k bed, where
-#: 64 blocks left 48 %), and the 100k bed's pair kernel plus gather ran 1.07-1.39x faster than with
+#: 64 blocks left 48 %; 3.4 % since the blocks are slabs across the longest extent, see
+#: :func:`cell_axes`), and the 100k bed's pair kernel plus gather ran 1.07-1.39x faster than with
 #: every reaction through the rows; 4 still feed up to 4 threads
 PAIR_BLOCKS = 4
 #: relative costs (one touching particle pair = 1), measured on the settled 20k bed

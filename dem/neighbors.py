@@ -96,6 +96,18 @@ def cell_axes(pos) -> np.ndarray:
     return np.argsort(pos.max(axis=0) - pos.min(axis=0), kind="stable")
 
 
+def cell_strides(dims, axes) -> np.ndarray:
+    """Per world axis, the step of the cell id for one cell along that axis, when the cells are
+    numbered along ``axes`` (fastest first, :func:`cell_axes`) on a grid of ``dims`` cells per
+    world axis."""
+    stride = np.empty(3, dtype=np.int64)
+    step = 1
+    for a in axes:
+        stride[a] = step
+        step *= int(dims[a])
+    return stride
+
+
 @njit(cache=True)
 def _cell_coords(c, dims):
     cx = c % dims[0]

@@ -30,8 +30,8 @@ from .kinematics import PrescribedMotion
 from .materials import (COL_DEFINED, COL_KN, COL_KS, COL_MODEL, MODEL_LINEAR, ContactLaw, Material,
                         pair_table, rayleigh_time)
 from .neighbors import (CellGrid, bin_particles, carry_pair_state, carry_wall_state, cell_axes,
-                        drop_fixed_pairs, gather_blocks, half_pair_list, outside_domain,
-                        pair_blocks, transpose_cross_pairs)
+                        cell_strides, drop_fixed_pairs, gather_blocks, half_pair_list,
+                        outside_domain, pair_blocks, transpose_cross_pairs)
 from .walls import PrimitiveTable, wall_candidates
 
 #: default fraction of the stability limit used when no time step is given
@@ -376,16 +376,16 @@ class Simulation:
         # pair search sees the coordinates in that axis order
         axes = cell_axes(pos)
         dims = g.dims[axes]
-        cell_of, cell_start, order = bin_particles(np.ascontiguousarray(pos[:, axes]),
-                                                   self.domain_lo[axes], g.cell_size[axes], dims)
+        pos_axes = np.ascontiguousarray(pos[:, axes])
+        cell_of, cell_start, order = bin_particles(pos_axes, self.domain_lo[axes],
+                                                   g.cell_size[axes], dims)
         new_to_old = order if kept is None else kept[order]
         old_to_new = np.full(self.n_particles, -1, dtype=np.int64)
         old_to_new[new_to_old] = np.arange(new_to_old.size)
         self._permute_particles(new_to_old)
         n = self.n_particles
         cell_of = cell_of[order]
-        start, pj = half_pair_list(np.ascontiguousarray(self.pos[:, axes]), self.rad, self.skin,
-                                   cell_of, cell_start, dims)
+        start, pj = half_pair_list(pos_axes[order], self.rad, self.skin, cell_of, cell_start, dims)
         if self.fixed.any():
             start, pj = drop_fixed_pairs(start, pj, self.fixed)
         hist = np.zeros((pj.size, 6))
@@ -400,11 +400,11 @@ class Simulation:
         self.pair_i = np.repeat(np.arange(n, dtype=np.int32), np.diff(start))
         # wall candidates, sorted by particle then primitive
         self._update_tool_world(self.time)
-        # the wall search numbers the cells x fastest: a binning of its own
-        _, wall_cell_start, wall_order = bin_particles(self.pos, self.domain_lo, g.cell_size, g.dims)
+        # the same cells (after the sort, cell c holds slots cell_start[c]...)
+        slots = np.arange(n, dtype=np.int64)
         cp, ck = wall_candidates(self.pos, self.rad, self.skin, self.walls.ptypes, self.walls.world,
                                  self.walls.active, self.domain_lo, g.cell_size, g.dims,
-                                 wall_cell_start, wall_order)
+                                 cell_strides(g.dims, axes), cell_start, slots)
         srt = np.argsort(cp * max(len(self.walls), 1) + ck, kind="stable")
         cp, ck = cp[srt], ck[srt]
         cand_start = np.searchsorted(cp, np.arange(n + 1)).astype(np.int64)

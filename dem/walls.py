@@ -64,9 +64,11 @@ class PrimitiveTable:
 
 
 @njit(cache=True)
-def _count_or_fill(k, ptype, row, pos, rad, skin, reach, lo, cell_size, dims, cell_start,
+def _count_or_fill(k, ptype, row, pos, rad, skin, reach, lo, cell_size, dims, stride, cell_start,
                    order, out_p, write):
-    """Visit the particles near primitive k; count them, or write them from ``write`` on."""
+    """Visit the particles near primitive k; count them, or write them from ``write`` on.
+    ``lo``, ``cell_size``, ``dims`` are per world axis; cell (x, y, z) has the id
+    ``x stride[0] + y stride[1] + z stride[2]`` (:func:`neighbors.cell_strides`)."""
     n = pos.shape[0]
     xmin, ymin, zmin, xmax, ymax, zmax = geo.primitive_aabb(ptype, row)
     box_lo = np.array([xmin, ymin, zmin]) - reach
@@ -98,7 +100,7 @@ def _count_or_fill(k, ptype, row, pos, rad, skin, reach, lo, cell_size, dims, ce
     for z in range(c_lo[2], c_hi[2] + 1):
         for y in range(c_lo[1], c_hi[1] + 1):
             for x in range(c_lo[0], c_hi[0] + 1):
-                c = x + dims[0] * (y + dims[1] * z)
+                c = x * stride[0] + y * stride[1] + z * stride[2]
                 for q in range(cell_start[c], cell_start[c + 1]):
                     i = order[q]
                     d, _, _, _, _ = geo.primitive_distance(ptype, row, pos[i, 0], pos[i, 1],
@@ -111,8 +113,11 @@ def _count_or_fill(k, ptype, row, pos, rad, skin, reach, lo, cell_size, dims, ce
 
 
 @njit(cache=True, parallel=True)
-def wall_candidates(pos, rad, skin, ptypes, world, active, lo, cell_size, dims, cell_start, order):
-    """All (particle, primitive) couples with gap < skin; returns (particles, primitives)."""
+def wall_candidates(pos, rad, skin, ptypes, world, active, lo, cell_size, dims, stride, cell_start,
+                    order):
+    """All (particle, primitive) couples with gap < skin; returns (particles, primitives).
+    The cells are those of the pair search, numbered with ``stride`` per world axis; cell c holds
+    the particles ``order[cell_start[c]:cell_start[c + 1]]``."""
     nprim = ptypes.shape[0]
     reach = (rad.max() if rad.shape[0] > 0 else 0.0) + skin
     counts = np.zeros(nprim + 1, dtype=np.int64)
@@ -120,7 +125,7 @@ def wall_candidates(pos, rad, skin, ptypes, world, active, lo, cell_size, dims, 
     for k in prange(nprim):
         if active[k] != 0:
             counts[k + 1] = _count_or_fill(k, ptypes[k], world[k], pos, rad, skin, reach, lo,
-                                           cell_size, dims, cell_start, order, dummy, -1)
+                                           cell_size, dims, stride, cell_start, order, dummy, -1)
     for k in range(nprim):
         counts[k + 1] += counts[k]
     cand_p = np.empty(counts[nprim], dtype=np.int64)
@@ -128,7 +133,7 @@ def wall_candidates(pos, rad, skin, ptypes, world, active, lo, cell_size, dims, 
     for k in prange(nprim):
         if active[k] != 0:
             _count_or_fill(k, ptypes[k], world[k], pos, rad, skin, reach, lo, cell_size, dims,
-                           cell_start, order, cand_p, counts[k])
+                           stride, cell_start, order, cand_p, counts[k])
             for q in range(counts[k], counts[k + 1]):
                 cand_k[q] = k
     return cand_p, cand_k

@@ -151,8 +151,8 @@ def test_sphere_rests_on_an_stl_box(tmp_path):
 def test_wall_candidates_match_brute_force_for_bounded_and_unbounded_planes():
     """The candidate list (every particle within skin of a primitive, gap > -radius) is the
     brute-force set, whether the primitive's box bounds the cell search (a plane normal to an
-    axis, a triangle) or not (a tilted plane)."""
-    from dem.neighbors import CellGrid, bin_particles
+    axis, a triangle) or not (a tilted plane), for cells numbered in any axis order."""
+    from dem.neighbors import CellGrid, bin_particles, cell_strides
     from dem.walls import PrimitiveTable, wall_candidates
 
     rng = np.random.default_rng(4)
@@ -169,18 +169,23 @@ def test_wall_candidates_match_brute_force_for_bounded_and_unbounded_planes():
         walls.add(geometry.PLANE, [row], 0)
     walls.add_mesh(np.array([[[0.02, 0.02, 0.05], [0.07, 0.02, 0.05], [0.02, 0.07, 0.09]]]), 0)
     grid = CellGrid(lo, hi, 2 * rad.max() + skin)
-    order = bin_particles(pos, lo, grid.cell_size, grid.dims)[2]
-    pos, rad = pos[order], rad[order]
-    cell_of, cell_start, _ = bin_particles(pos, lo, grid.cell_size, grid.dims)
-    cp, ck = wall_candidates(pos, rad, skin, walls.ptypes, walls.world, walls.active, lo,
-                             grid.cell_size, grid.dims, cell_start, np.arange(n))
-    got = set(zip(cp.tolist(), ck.tolist()))
-    want = set()
-    for k in range(len(walls)):
-        for i in range(n):
-            d = geometry.primitive_distance(int(walls.ptypes[k]), walls.world[k], *pos[i])[0]
-            if -rad[i] < d < rad[i] + skin:
-                want.add((i, k))
-    assert len(cp) == len(got)  # no couple twice
-    assert got == want
+    # cells numbered x fastest, and along another axis order (as the engine numbers them)
+    for axes in (np.arange(3), np.array([2, 0, 1])):
+        order = bin_particles(pos[:, axes].copy(), lo[axes], grid.cell_size[axes],
+                              grid.dims[axes])[2]
+        p, r = pos[order], rad[order]
+        cell_start = bin_particles(p[:, axes].copy(), lo[axes], grid.cell_size[axes],
+                                   grid.dims[axes])[1]
+        cp, ck = wall_candidates(p, r, skin, walls.ptypes, walls.world, walls.active, lo,
+                                 grid.cell_size, grid.dims, cell_strides(grid.dims, axes),
+                                 cell_start, np.arange(n))
+        got = set(zip(cp.tolist(), ck.tolist()))
+        want = set()
+        for k in range(len(walls)):
+            for i in range(n):
+                d = geometry.primitive_distance(int(walls.ptypes[k]), walls.world[k], *p[i])[0]
+                if -r[i] < d < r[i] + skin:
+                    want.add((i, k))
+        assert len(cp) == len(got)  # no couple twice
+        assert got == want
     assert all(sum(1 for _, k in want if k == kk) > 20 for kk in range(len(walls)))

@@ -19,6 +19,8 @@ import numpy as np
 from .bin_fill import add_bin_walls
 from .materials import ContactLaw, Material
 from .packing import lattice_positions
+from .neighbors import PairSearch
+from .recycle import Recycled
 from .simulation import Simulation
 
 BOX_HALF = 0.05   # m
@@ -45,13 +47,25 @@ def build_bed(n: int, seed: int = 1, threads: int | None = None, skin: float | N
 
 
 def engine_bytes(sim: Simulation) -> int:
-    """Bytes held by the engine's numpy arrays (particles, pair and wall-contact lists)."""
-    total = 0
+    """Bytes held by the engine's numpy arrays (particles, pair and wall-contact lists), whole
+    buffers counted once: an array that is a view of a larger (reused) buffer counts as that
+    buffer, and the spare buffers of :mod:`dem.recycle` count too."""
+    buffers = {}
     for obj in (sim.__dict__, sim.walls.__dict__):
         for v in obj.values():
-            if isinstance(v, np.ndarray):
-                total += v.nbytes
-    return total
+            if isinstance(v, PairSearch):
+                bases = [b for r in (v._scratch, v._rows, v._cols) for b in r._bases if b is not None]
+            elif isinstance(v, Recycled):
+                bases = [b for b in v._bases if b is not None]
+            elif isinstance(v, np.ndarray):
+                bases = [v]
+            else:
+                continue
+            for b in bases:
+                while isinstance(b.base, np.ndarray):
+                    b = b.base
+                buffers[id(b)] = b.nbytes
+    return sum(buffers.values())
 
 
 def run_bed_benchmark(n: int, steps: int, settle_steps: int = 30000, seed: int = 1,

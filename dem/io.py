@@ -87,7 +87,8 @@ def write_snapshot_npz(path: str, sim) -> None:
 
 
 _TRANSIENT = ("pair_out", "pair_active", "cand_out", "disp2", "jstart", "jslot", "jlist",
-              "pair_blocks", "gather_blocks")
+              "pair_blocks", "gather_blocks", "_pair_hist_buffers",
+              "_pair_search_buffers")
 
 
 def save_checkpoint(path: str, sim) -> None:

@@ -14,6 +14,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from .recycle import Recycled
+
 
 class CellGrid:
     """Geometry of the cell grid: origin ``lo`` (m), cell size (m), cells per axis."""
@@ -93,7 +95,23 @@ def cell_axes(pos) -> np.ndarray:
     afterwards)."""
     if pos.shape[0] == 0:
         return np.arange(3)
-    return np.argsort(pos.max(axis=0) - pos.min(axis=0), kind="stable")
+    return np.argsort(axis_extents(pos), kind="stable")
+
+
+@njit(cache=True)
+def axis_extents(pos):
+    """max - min of the positions (n, 3) per axis (m), in one pass (numpy's reduction along
+    axis 0 of an (n, 3) array took 2 ms per call at 100k)."""
+    lo = pos[0].copy()
+    hi = pos[0].copy()
+    for i in range(1, pos.shape[0]):
+        for a in range(3):
+            x = pos[i, a]
+            if x < lo[a]:
+                lo[a] = x
+            if x > hi[a]:
+                hi[a] = x
+    return hi - lo
 
 
 def cell_strides(dims, axes) -> np.ndarray:
@@ -116,82 +134,167 @@ def _cell_coords(c, dims):
     return cx, cy, cz
 
 
-def drop_fixed_pairs(start, pair_j, fixed):
-    """The half pair list (start, pair_j) without the pairs of two fixed particles (which
-    never move, so their contact is never needed). Rows stay sorted."""
+def drop_fixed_pairs(start, pair_i, pair_j, fixed):
+    """The half pair list (start, pair_i, pair_j) without the pairs of two fixed particles
+    (which never move, so their contact is never needed). Rows stay sorted."""
     n = start.size - 1
-    pair_i = np.repeat(np.arange(n), np.diff(start))
     keep = ~(fixed[pair_i] & fixed[pair_j])
     counts = np.bincount(pair_i[keep], minlength=n)
     new_start = np.zeros(n + 1, dtype=start.dtype)
     np.cumsum(counts, out=new_start[1:])
-    return new_start, pair_j[keep]
+    return new_start, pair_i[keep], pair_j[keep]
+
+
+#: index blocks of the pair search (each fills its own segment of a scratch list, in parallel)
+SEARCH_BLOCKS = 64
+#: a block's segment holds this many times the expected pairs (plus SEARCH_SPARE slots); a block
+#: that needs more is searched again, straight into the list (results are the same either way)
+SEARCH_HEADROOM = 1.25
+SEARCH_SPARE = 64
+
+
+@njit(cache=True, inline="always")
+def _scan_row(i, pos, rad, skin, cell_of, cell_start, dims, out, write, limit, stop):
+    """The partners j > i of particle i with |x_i - x_j| < r_i + r_j + skin, in increasing j,
+    into ``out[write]``, ``out[write + 1]``, ... Returns their number.
+
+    The particles must be sorted by cell (cell c holds indices ``cell_start[c]`` to
+    ``cell_start[c + 1] - 1``). Then every partner lies in i's own cell or in one of the 13
+    neighbour cells of higher index (the half stencil), visited in increasing cell index, so the
+    row comes out sorted. Every candidate is stored at the next free slot, which advances only
+    on a hit (no branch on the distance test, which a packed bed makes unpredictable); the slot
+    is clamped to ``limit - 1`` (hits beyond ``limit`` are counted, not stored) and the search
+    stops at the ``stop``-th hit."""
+    cx, cy, cz = _cell_coords(cell_of[i], dims)
+    found = 0
+    last = limit - 1
+    xi = pos[i, 0]
+    yi = pos[i, 1]
+    zi = pos[i, 2]
+    reach = rad[i] + skin
+    for dz in range(0, 2):
+        z = cz + dz
+        if z >= dims[2] or found == stop:
+            continue
+        for dy in range(-1 if dz == 1 else 0, 2):
+            y = cy + dy
+            if y < 0 or y >= dims[1] or found == stop:
+                continue
+            for dx in range(-1 if (dz == 1 or dy == 1) else 0, 2):
+                x = cx + dx
+                if x < 0 or x >= dims[0] or found == stop:
+                    continue
+                c = x + dims[0] * (y + dims[1] * z)
+                first = cell_start[c]
+                if first <= i:
+                    first = i + 1  # own cell: only the particles after i
+                # unsigned j: no negative-index wraparound on its loads
+                for j in range(np.uint64(first), np.uint64(cell_start[c + 1])):
+                    ddx = xi - pos[j, 0]
+                    ddy = yi - pos[j, 1]
+                    ddz = zi - pos[j, 2]
+                    cut = reach + rad[j]
+                    slot = min(write + found, last)
+                    out[slot] = j
+                    found += np.int64(ddx * ddx + ddy * ddy + ddz * ddz < cut * cut)
+                    if found == stop:
+                        break
+    return found
+
+
+@njit(cache=True)
+def _block_range(b, nblocks, n):
+    return b * n // nblocks, (b + 1) * n // nblocks
 
 
 @njit(cache=True, parallel=True)
-def half_pair_list(pos, rad, skin, cell_of, cell_start, dims):
-    """Pairs i < j with |x_i - x_j| < r_i + r_j + skin. Returns (start (n+1), pair_j).
-
-    The particles must be sorted by cell (cell c holds indices ``cell_start[c]`` to
-    ``cell_start[c + 1] - 1``, as after :func:`bin_particles` and a permutation by its order).
-    Then every partner j > i lies in i's own cell or in one of the 13 neighbour cells of higher
-    index (the half stencil), visited in increasing cell index, so each row comes out sorted."""
+def scan_pairs(pos, rad, skin, cell_of, cell_start, dims, scratch, seg_start, start):
+    """First pass of the pair search: ``start[i + 1]`` = the row length of particle i, and the
+    rows of index block b stored one after another from ``scratch[seg_start[b]]``. Returns,
+    per block, the slots its rows need (more than its segment holds: not all stored)."""
     n = pos.shape[0]
-    counts = np.zeros(n + 1, dtype=np.int64)
-    for sweep in range(2):
-        if sweep == 1:
-            for i in range(n):
-                counts[i + 1] += counts[i]
-            pair_j = np.empty(counts[n], dtype=np.int32)
+    nblocks = seg_start.shape[0] - 1
+    used = np.zeros(nblocks, dtype=np.int64)
+    for b in prange(nblocks):
+        i0, i1 = _block_range(b, nblocks, n)
+        write = seg_start[b]
+        for i in range(i0, i1):
+            found = _scan_row(i, pos, rad, skin, cell_of, cell_start, dims, scratch, write,
+                              seg_start[b + 1], n)
+            start[i + 1] = found
+            write += found
+        used[b] = write - seg_start[b]
+    start[0] = 0
+    for i in range(n):
+        start[i + 1] += start[i]
+    return used
+
+
+@njit(cache=True, parallel=True)
+def fill_pairs(pos, rad, skin, cell_of, cell_start, dims, scratch, seg_start, used, start,
+               pair_i, pair_j):
+    """Second pass: the rows into the list (CSR ``start``): copied from a block's segment, or
+    searched again where the segment was too short; ``pair_i[p]`` = the row of pair p."""
+    n = pos.shape[0]
+    nblocks = seg_start.shape[0] - 1
+    for b in prange(nblocks):
+        i0, i1 = _block_range(b, nblocks, n)
+        if used[b] <= seg_start[b + 1] - seg_start[b]:
+            shift = seg_start[b] - start[i0]
+            for p in range(start[i0], start[i1]):
+                pair_j[p] = scratch[p + shift]
         else:
-            pair_j = np.empty(0, dtype=np.int32)
-        for i in prange(n):
-            # sweep 0 counts the row; sweep 1 stores every candidate at the row's next free
-            # slot and advances only on a hit (no branch on the distance test, which a packed
-            # bed makes unpredictable), stopping at the row's last hit so no store leaves it
-            write = counts[i]
-            need = counts[i + 1] - write if sweep == 1 else n
-            if need == 0:
-                continue
-            cx, cy, cz = _cell_coords(cell_of[i], dims)
-            found = 0
-            xi = pos[i, 0]
-            yi = pos[i, 1]
-            zi = pos[i, 2]
-            reach = rad[i] + skin
-            for dz in range(0, 2):
-                z = cz + dz
-                if z >= dims[2] or found == need:
-                    continue
-                for dy in range(-1 if dz == 1 else 0, 2):
-                    y = cy + dy
-                    if y < 0 or y >= dims[1] or found == need:
-                        continue
-                    for dx in range(-1 if (dz == 1 or dy == 1) else 0, 2):
-                        x = cx + dx
-                        if x < 0 or x >= dims[0] or found == need:
-                            continue
-                        c = x + dims[0] * (y + dims[1] * z)
-                        first = cell_start[c]
-                        if first <= i:
-                            first = i + 1  # own cell: only the particles after i
-                        # unsigned j: no negative-index wraparound on its loads
-                        for j in range(np.uint64(first), np.uint64(cell_start[c + 1])):
-                            ddx = xi - pos[j, 0]
-                            ddy = yi - pos[j, 1]
-                            ddz = zi - pos[j, 2]
-                            cut = reach + rad[j]
-                            hit = np.int64(ddx * ddx + ddy * ddy + ddz * ddz < cut * cut)
-                            if sweep == 1:
-                                pair_j[write + found] = j
-                                found += hit
-                                if found == need:
-                                    break
-                            else:
-                                found += hit
-            if sweep == 0:
-                counts[i + 1] = found
-    return counts, pair_j
+            for i in range(i0, i1):
+                need = start[i + 1] - start[i]
+                if need > 0:
+                    _scan_row(i, pos, rad, skin, cell_of, cell_start, dims, pair_j, start[i],
+                              start[i + 1], need)
+        for i in range(i0, i1):
+            for p in range(start[i], start[i + 1]):
+                pair_i[p] = i
+
+
+class PairSearch:
+    """The Verlet half pair list: pairs i < j with |x_i - x_j| < r_i + r_j + skin, ordered by i
+    then j (CSR by i), with the arrays it reuses from one search to the next (:mod:`recycle`).
+
+    One pass over the candidates finds and stores the rows (each index block into its own
+    segment of a scratch list, sized from the previous search's pairs per particle), a second
+    copies them into place. The 100k bed's search (2 threads) took 16 ms with two passes of
+    distance tests (count, then store)."""
+
+    def __init__(self, pairs_per_particle: float = 8.0):
+        self.pairs_per_particle = float(pairs_per_particle)
+        self._scratch = Recycled((), np.int32)
+        self._rows = Recycled((), np.int32)
+        self._cols = Recycled((), np.int32)
+
+    def __call__(self, pos, rad, skin, cell_of, cell_start, dims, replaced=(None, None)):
+        """(start (n + 1), pair_i, pair_j) for particles sorted by cell (as after
+        :func:`bin_particles` and a permutation by its order). ``replaced`` = the (pair_i,
+        pair_j) being replaced, which stay readable until the next search. ``pair_i`` and
+        ``pair_j`` are views of reused buffers, valid until the second search after this one."""
+        n = pos.shape[0]
+        nblocks = min(SEARCH_BLOCKS, max(n, 1))
+        sizes = np.diff(np.arange(nblocks + 1, dtype=np.int64) * n // nblocks)
+        seg = np.zeros(nblocks + 1, dtype=np.int64)
+        np.cumsum(np.ceil(SEARCH_HEADROOM * self.pairs_per_particle * sizes).astype(np.int64)
+                  + SEARCH_SPARE, out=seg[1:])
+        scratch = self._scratch.take(seg[-1])
+        start = np.zeros(n + 1, dtype=np.int64)
+        used = scan_pairs(pos, rad, skin, cell_of, cell_start, dims, scratch, seg, start)
+        m = int(start[-1])
+        pair_i = self._rows.take(m, keep=replaced[0])
+        pair_j = self._cols.take(m, keep=replaced[1])
+        fill_pairs(pos, rad, skin, cell_of, cell_start, dims, scratch, seg, used, start, pair_i,
+                   pair_j)
+        if n > 0:
+            self.pairs_per_particle = m / n
+        return start, pair_i, pair_j
+
+    @property
+    def nbytes(self) -> int:
+        return self._scratch.nbytes + self._rows.nbytes + self._cols.nbytes
 
 
 @njit(cache=True)

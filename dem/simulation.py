@@ -29,9 +29,10 @@ from .kernels import PAIR_OUT_COLS, STATUS_NONFINITE, STATUS_REBUILD, advance, p
 from .kinematics import PrescribedMotion
 from .materials import (COL_DEFINED, COL_KN, COL_KS, COL_MODEL, MODEL_LINEAR, ContactLaw, Material,
                         pair_table, rayleigh_time)
-from .neighbors import (CellGrid, bin_particles, carry_pair_state, carry_wall_state, cell_axes,
-                        cell_strides, drop_fixed_pairs, gather_blocks, half_pair_list,
-                        outside_domain, pair_blocks, transpose_cross_pairs)
+from .neighbors import (CellGrid, PairSearch, bin_particles, carry_pair_state, carry_wall_state,
+                        cell_axes, cell_strides, drop_fixed_pairs, gather_blocks, outside_domain,
+                        pair_blocks, transpose_cross_pairs)
+from .recycle import Recycled, zero_rows
 from .walls import PrimitiveTable, wall_candidates
 
 #: default fraction of the stability limit used when no time step is given
@@ -266,11 +267,11 @@ class Simulation:
     def _check_initial_overlaps(self) -> None:
         grid = CellGrid(self.domain_lo, self.domain_hi, 2.0 * self.rad.max())
         cell_of, cell_start, order = bin_particles(self.pos, self.domain_lo, grid.cell_size, grid.dims)
-        start, pj = half_pair_list(self.pos[order], self.rad[order], 0.0, cell_of[order],
-                                   cell_start, grid.dims)
+        _, pi, pj = PairSearch()(self.pos[order], self.rad[order], 0.0, cell_of[order],
+                                 cell_start, grid.dims)
         if pj.size == 0:
             return
-        pi = order[np.repeat(np.arange(self.n_particles), np.diff(start))]
+        pi = order[pi]
         pj = order[pj]
         d = np.linalg.norm(self.pos[pi] - self.pos[pj], axis=1)
         rel = (self.rad[pi] + self.rad[pj] - d) / np.minimum(self.rad[pi], self.rad[pj])
@@ -385,10 +386,12 @@ class Simulation:
         self._permute_particles(new_to_old)
         n = self.n_particles
         cell_of = cell_of[order]
-        start, pj = half_pair_list(pos_axes[order], self.rad, self.skin, cell_of, cell_start, dims)
+        start, pi, pj = self._pair_search()(pos_axes[order], self.rad, self.skin, cell_of,
+                                            cell_start, dims, replaced=(self.pair_i, self.pair_j))
         if self.fixed.any():
-            start, pj = drop_fixed_pairs(start, pj, self.fixed)
-        hist = np.zeros((pj.size, 6))
+            start, pi, pj = drop_fixed_pairs(start, pi, pj, self.fixed)
+        hist = self._hist_buffers().take(pj.size, keep=self.pair_hist)
+        zero_rows(hist)
         state = np.zeros(pj.size if self.has_bonds else 0, dtype=np.int8)
         ref = np.zeros(pj.size if self.has_bonds else 0)
         lost = carry_pair_state(old_to_new, self.pair_i, self.pair_j, self.pair_hist,
@@ -396,8 +399,7 @@ class Simulation:
         if self.has_bonds:
             self.bonds_lost_by_separation += int(lost.sum())
             self.bond_state, self.bond_ref = state, ref
-        self.pair_start, self.pair_j, self.pair_hist = start, pj, hist
-        self.pair_i = np.repeat(np.arange(n, dtype=np.int32), np.diff(start))
+        self.pair_start, self.pair_i, self.pair_j, self.pair_hist = start, pi, pj, hist
         # wall candidates, sorted by particle then primitive
         self._update_tool_world(self.time)
         # the same cells (after the sort, cell c holds slots cell_start[c]...)
@@ -416,6 +418,19 @@ class Simulation:
         self.derive_list_arrays()
         self._tool_ref = [t.motion.pose(self.time) for t in self.tools]
         self.rebuilds += 1
+
+    def _pair_search(self) -> PairSearch:
+        """The pair search with its reused buffers (not saved in checkpoints)."""
+        if getattr(self, "_pair_search_buffers", None) is None:
+            self._pair_search_buffers = PairSearch()
+        return self._pair_search_buffers
+
+    def _hist_buffers(self) -> Recycled:
+        """The two reused buffers of the pair histories (:mod:`dem.recycle`; not saved in
+        checkpoints). ``pair_hist`` is a view of one of them, valid until the next rebuild."""
+        if getattr(self, "_pair_hist_buffers", None) is None:
+            self._pair_hist_buffers = Recycled((6,))
+        return self._pair_hist_buffers
 
     def derive_list_arrays(self) -> None:
         """The arrays that follow from the pair and wall lists (not saved in checkpoints): the

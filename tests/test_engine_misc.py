@@ -147,6 +147,55 @@ def test_sphere_rests_on_an_stl_box(tmp_path):
     assert r - sim.pos[0, 2] == pytest.approx(sim.mass[0] * 9.81 / 1e4, rel=1e-3)
 
 
+# ---------------------------------------------------------------- pair lists
+def test_pair_search_matches_brute_force_and_its_overflow_path():
+    """The half pair list is the brute-force set of pairs i < j closer than r_i + r_j + skin,
+    each once, rows sorted; the same list when every block's scratch segment is too short
+    (the search goes again straight into the list); and a list stays intact through the next
+    search (its buffers alternate)."""
+    from dem.neighbors import CellGrid, PairSearch, bin_particles
+
+    rng = np.random.default_rng(7)
+    lo, hi = np.zeros(3), np.array([0.03, 0.02, 0.025])
+    n = 3000
+    rad = rng.uniform(0.0005, 0.0015, size=n)
+    skin = 0.0004
+    grid = CellGrid(lo, hi, 2 * rad.max() + skin)
+    pos = rng.uniform(lo, hi, size=(n, 3))
+    cell_of, cell_start, order = bin_particles(pos, lo, grid.cell_size, grid.dims)
+    p, r, c = pos[order], rad[order], cell_of[order]
+    search = PairSearch()
+    start, pi, pj = search(p, r, skin, c, cell_start, grid.dims)
+    d = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2)
+    ii, jj = np.nonzero(np.triu(d < r[:, None] + r[None, :] + skin, k=1))
+    assert pj.size > 5 * n  # a dense set: 5.6 pairs per particle (11 partners each)
+    assert np.array_equal(pi, ii) and np.array_equal(pj, jj)  # ordered by i, then j
+    assert np.array_equal(start, np.searchsorted(ii, np.arange(n + 1)))
+    first = (start.copy(), pi.copy(), pj.copy())
+    # segments sized for no pairs at all: every block overflows and is searched again
+    tight = PairSearch(pairs_per_particle=0.0)
+    got = tight(p, r, skin, c, cell_start, grid.dims)
+    assert all(np.array_equal(a, b) for a, b in zip(got, first))
+    # the next search (other positions) leaves the list it replaces untouched
+    q = rng.uniform(lo, hi, size=(n, 3))
+    cq, sq, oq = bin_particles(q, lo, grid.cell_size, grid.dims)
+    search(q[oq], rad[oq], skin, cq[oq], sq, grid.dims, replaced=(pi, pj))
+    assert np.array_equal(pi, first[1]) and np.array_equal(pj, first[2])
+
+
+def test_recycled_buffers_never_hand_out_the_array_they_replace():
+    from dem.recycle import Recycled
+
+    buf = Recycled((6,))
+    a = buf.take(100)
+    b = buf.take(120, keep=a)
+    assert not np.may_share_memory(a, b)
+    c = buf.take(90, keep=b)
+    assert np.may_share_memory(c, a) and not np.may_share_memory(c, b)  # a's memory again
+    d = buf.take(10 ** 5, keep=c)  # grows: a new buffer
+    assert d.shape == (10 ** 5, 6) and not np.may_share_memory(d, c)
+
+
 # ---------------------------------------------------------------- wall candidate lists
 def test_wall_candidates_match_brute_force_for_bounded_and_unbounded_planes():
     """The candidate list (every particle within skin of a primitive, gap > -radius) is the

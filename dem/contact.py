@@ -39,74 +39,79 @@ BOND_BROKEN = 2
 
 
 @njit(cache=True, inline="always")
-def _project_history(hist, p, o, nx, ny, nz):
-    """Rotate the history vector hist[p, o:o+3] into the plane normal to n, keeping its length."""
-    sx = hist[p, o]
-    sy = hist[p, o + 1]
-    sz = hist[p, o + 2]
+def _project(sx, sy, sz, nx, ny, nz):
+    """The history vector s rotated into the plane normal to n, keeping its length (zero stays
+    zero; a vector along n becomes zero)."""
     old2 = sx * sx + sy * sy + sz * sz
-    if old2 == 0.0:
-        return 0.0, 0.0, 0.0
     sn = sx * nx + sy * ny + sz * nz
     sx -= sn * nx
     sy -= sn * ny
     sz -= sn * nz
     new2 = sx * sx + sy * sy + sz * sz
-    if new2 > 0.0:
-        f = math.sqrt(old2 / new2)
-        sx *= f
-        sy *= f
-        sz *= f
-    return sx, sy, sz
+    f = math.sqrt(old2 / new2) if new2 > 0.0 else 1.0
+    return sx * f, sy * f, sz * f
+
+
+#: the columns of the pair table that make up one material pair's law, in the order of the
+#: tuple :func:`contact_law` takes (:func:`law_row`)
+LAW_COLS = (COL_MODEL, COL_KN, COL_KS, COL_DAMP, COL_TANGENTIAL_DAMP_RATIO, COL_BOND_TENSILE,
+            COL_BOND_SHEAR, COL_MU, COL_COHESION, COL_MU_ROLL, COL_ROLL_MODEL)
+LAW_SIZE = len(LAW_COLS)
 
 
 @njit(cache=True, inline="always")
-def contact_force(table, mi, mj, delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, r_eff, m_eff, dt,
-                  hist, p, bond_state, bond_ref):
-    """Return (fn, ftx, fty, ftz, mrx, mry, mrz, broke) for contact ``p`` (see module docstring).
+def law_row(table, mi, mj):
+    """The law of materials mi, mj (row ``table[mi, mj]`` of the pair table) as the tuple
+    :func:`contact_law` takes (columns :data:`LAW_COLS`)."""
+    return (table[mi, mj, COL_MODEL], table[mi, mj, COL_KN], table[mi, mj, COL_KS],
+            table[mi, mj, COL_DAMP], table[mi, mj, COL_TANGENTIAL_DAMP_RATIO],
+            table[mi, mj, COL_BOND_TENSILE], table[mi, mj, COL_BOND_SHEAR],
+            table[mi, mj, COL_MU], table[mi, mj, COL_COHESION], table[mi, mj, COL_MU_ROLL],
+            table[mi, mj, COL_ROLL_MODEL])
 
-    The law is row ``table[mi, mj]`` of the pair table (read in place: no array view is made in
-    the inner loop).
 
-    ``hist[p, 0:3]`` is the tangential spring displacement (m), ``hist[p, 3:6]`` the rolling
-    moment (N m). ``bond_state``/``bond_ref`` may be empty arrays for contacts without bonds.
-    """
-    bonded = False
-    ref = 0.0
-    if bond_state.shape[0] > 0:
-        if bond_state[p] == BOND_INTACT:
-            bonded = True
-            ref = bond_ref[p]
-    if delta <= 0.0 and not bonded:
-        for k in range(6):
-            hist[p, k] = 0.0
-        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0
+@njit(cache=True, inline="always")
+def contact_law(law, delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, r_eff, m_eff, dt,
+                sx, sy, sz, rx, ry, rz, bond, ref):
+    """One contact's forces and its new state (see the module docstring for the laws).
+
+    ``law`` is the material pair's law (:func:`law_row`). ``(sx, sy, sz)`` is the tangential
+    spring displacement (m) and ``(rx, ry, rz)`` the rolling moment (N m) of the last step,
+    ``bond`` the bond state (BOND_NONE, BOND_INTACT, BOND_BROKEN, as a number) and ``ref`` an
+    intact bond's installation overlap (m). Returns ``(fn, ftx, fty, ftz, mrx, mry, mrz, sx, sy,
+    sz, rx, ry, rz, bond)``: the normal force on i along n, the tangential force and rolling
+    moment on i, the new history and bond state (float64). A contact that is apart (delta <= 0)
+    and not held by an intact bond gets zeros, its history too.
+
+    Written without branches (every case is computed, then selected), so that a loop over many
+    contacts whose inputs lie in one buffer compiles to vector instructions (the pair kernel's
+    law pass, :func:`kernels._pair_laws`; compile the caller with ``error_model="numpy"``: a
+    division that may raise is an exit that keeps the loop scalar)."""
+    (model, k_normal, k_shear, damp, tangential_damp_ratio, tensile, shear, mu, cohesion,
+     mu_r, roll_model) = law
+    # k_normal: linear kn (N/m), hertz E* (Pa); k_shear: linear ks (N/m), hertz G* (Pa)
+    linear = model == MODEL_LINEAR
+    constant = roll_model == ROLL_CONSTANT
+    intact = bond == BOND_INTACT
+    ref = ref if intact else 0.0
+    dpos = delta if delta > 0.0 else 0.0
 
     vn = vx * nx + vy * ny + vz * nz
     vtx = vx - vn * nx
     vty = vy - vn * ny
     vtz = vz - vn * nz
 
-    linear = table[mi, mj, COL_MODEL] == MODEL_LINEAR
-    if linear:
-        kn = table[mi, mj, COL_KN]
-        kt = table[mi, mj, COL_KS]
-        cn = 2.0 * table[mi, mj, COL_DAMP] * math.sqrt(m_eff * kn)
-        ct = 0.0
-        fn_el = kn * (delta - ref)
-    else:
-        # sq = contact radius a = sqrt(R* delta); alpha sqrt(m* K) delta^(1/4) with
-        # K = 4/3 E* sqrt(R*) equals alpha sqrt(4/3 E* m*) sqrt(a); ct/cn = sqrt(kt / (2 E* a))
-        dpos = delta if delta > 0.0 else 0.0
-        sq = math.sqrt(r_eff * dpos)
-        e_star = table[mi, mj, COL_KN]
-        fn_el = 4.0 / 3.0 * e_star * sq * dpos
-        cn = table[mi, mj, COL_DAMP] * math.sqrt(4.0 / 3.0 * e_star * m_eff * sq)
-        kt = 8.0 * table[mi, mj, COL_KS] * sq
-        ct = cn * table[mi, mj, COL_TANGENTIAL_DAMP_RATIO]
-    fn_d = -cn * vn
+    # Hertz: sq = contact radius a = sqrt(R* delta); alpha sqrt(m* K) delta^(1/4) with
+    # K = 4/3 E* sqrt(R*) equals alpha sqrt(4/3 E* m*) sqrt(a); ct/cn = sqrt(kt / (2 E* a))
+    sq = math.sqrt(r_eff * dpos)
+    hertz_fn = 4.0 / 3.0 * k_normal * sq * dpos
+    cn = 2.0 * damp * math.sqrt(m_eff * k_normal) if linear else \
+        damp * math.sqrt(4.0 / 3.0 * k_normal * m_eff * sq)
+    kt = k_shear if linear else 8.0 * k_shear * sq
+    ct = 0.0 if linear else cn * tangential_damp_ratio
+    fn_el = k_normal * (delta - ref) if linear else hertz_fn
 
-    sx, sy, sz = _project_history(hist, p, 0, nx, ny, nz)
+    sx, sy, sz = _project(sx, sy, sz, nx, ny, nz)
     sx += vtx * dt
     sy += vty * dt
     sz += vtz * dt
@@ -114,76 +119,63 @@ def contact_force(table, mi, mj, delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, r_ef
     fty = -kt * sy - ct * vty
     ftz = -kt * sz - ct * vtz
 
-    broke = 0
-    if bonded:
-        fs = kt * math.sqrt(sx * sx + sy * sy + sz * sz)
-        if -fn_el > table[mi, mj, COL_BOND_TENSILE] or fs > table[mi, mj, COL_BOND_SHEAR]:
-            bonded = False
-            broke = 1
-            bond_state[p] = BOND_BROKEN
-            if delta <= 0.0:
-                for k in range(6):
-                    hist[p, k] = 0.0
-                return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, broke
-            fn_el = kn * delta
+    # an intact bond breaks for good on tension above its tensile strength or shear above its
+    # shear strength; the contact then goes on as an ordinary one (no tension, Coulomb)
+    fs = kt * math.sqrt(sx * sx + sy * sy + sz * sz)
+    # (& and | on the conditions, not "and"/"or": no short-circuit branches)
+    breaks = intact & ((-fn_el > tensile) | (fs > shear))
+    bonded = intact & (not breaks)
+    fn_el = (k_normal * delta if linear else hertz_fn) if breaks else fn_el
+    bond = BOND_BROKEN if breaks else bond
 
-    fn = fn_el + fn_d
-    if not bonded:
-        cap = table[mi, mj, COL_MU] * (fn if fn > 0.0 else 0.0)
-        ft2 = ftx * ftx + fty * fty + ftz * ftz
-        if ft2 > cap * cap:
-            s2 = sx * sx + sy * sy + sz * sz
-            if s2 > 0.0 and kt > 0.0:
-                f = cap / (kt * math.sqrt(s2))
-                sx *= f
-                sy *= f
-                sz *= f
-                ftx = -kt * sx
-                fty = -kt * sy
-                ftz = -kt * sz
-            else:
-                f = cap / math.sqrt(ft2)
-                ftx *= f
-                fty *= f
-                ftz *= f
-    hist[p, 0] = sx
-    hist[p, 1] = sy
-    hist[p, 2] = sz
+    fn = fn_el - cn * vn
+    # Coulomb cap (not while bonded): the spring is rescaled onto the cap (slip)
+    cap = mu * (fn if fn > 0.0 else 0.0)
+    ft2 = ftx * ftx + fty * fty + ftz * ftz
+    s2 = sx * sx + sy * sy + sz * sz
+    slip = (not bonded) & (ft2 > cap * cap)
+    spring_slip = slip & (s2 > 0.0) & (kt > 0.0)
+    g = cap / (kt * math.sqrt(s2)) if spring_slip else 1.0
+    sx *= g
+    sy *= g
+    sz *= g
+    h = cap / math.sqrt(ft2) if slip & (not spring_slip) else 1.0
+    ftx = -kt * sx if spring_slip else ftx * h
+    fty = -kt * sy if spring_slip else fty * h
+    ftz = -kt * sz if spring_slip else ftz * h
 
-    coh = table[mi, mj, COL_COHESION]
-    if coh > 0.0 and delta > 0.0:
-        fn -= coh * math.pi * r_eff * delta
+    fn -= cohesion * math.pi * r_eff * dpos
 
-    mrx = 0.0
-    mry = 0.0
-    mrz = 0.0
-    mu_r = table[mi, mj, COL_MU_ROLL]
-    if mu_r > 0.0:
-        # rolling part of the relative angular velocity (the twist about n is left out)
-        wn = wx * nx + wy * ny + wz * nz
-        wtx = wx - wn * nx
-        wty = wy - wn * ny
-        wtz = wz - wn * nz
-        mcap = mu_r * r_eff * (fn_el if fn_el > 0.0 else 0.0)
-        if table[mi, mj, COL_ROLL_MODEL] == ROLL_CONSTANT:
-            wt = math.sqrt(wtx * wtx + wty * wty + wtz * wtz)
-            if wt > 0.0:
-                mrx = -mcap / wt * wtx
-                mry = -mcap / wt * wty
-                mrz = -mcap / wt * wtz
-        else:
-            mrx, mry, mrz = _project_history(hist, p, 3, nx, ny, nz)
-            kr = kt * r_eff * r_eff
-            mrx -= kr * wtx * dt
-            mry -= kr * wty * dt
-            mrz -= kr * wtz * dt
-            m2 = mrx * mrx + mry * mry + mrz * mrz
-            if m2 > mcap * mcap:
-                f = mcap / math.sqrt(m2)
-                mrx *= f
-                mry *= f
-                mrz *= f
-            hist[p, 3] = mrx
-            hist[p, 4] = mry
-            hist[p, 5] = mrz
-    return fn, ftx, fty, ftz, mrx, mry, mrz, broke
+    # rolling resistance on the rolling part of the relative angular velocity (the twist
+    # about n is left out): constant torque against it, or the elastic-plastic spring
+    wn = wx * nx + wy * ny + wz * nz
+    wtx = wx - wn * nx
+    wty = wy - wn * ny
+    wtz = wz - wn * nz
+    mcap = mu_r * r_eff * (fn_el if fn_el > 0.0 else 0.0)
+    wt = math.sqrt(wtx * wtx + wty * wty + wtz * wtz)
+    c = -mcap / wt if wt > 0.0 else 0.0
+    qx, qy, qz = _project(rx, ry, rz, nx, ny, nz)
+    kr_dt = kt * r_eff * r_eff * dt
+    qx -= kr_dt * wtx
+    qy -= kr_dt * wty
+    qz -= kr_dt * wtz
+    m2 = qx * qx + qy * qy + qz * qz
+    e = mcap / math.sqrt(m2) if m2 > mcap * mcap else 1.0
+    qx *= e
+    qy *= e
+    qz *= e
+    rolling = mu_r > 0.0
+    spring = rolling & (not constant)
+    mrx = (c * wtx if constant else qx) if rolling else 0.0
+    mry = (c * wty if constant else qy) if rolling else 0.0
+    mrz = (c * wtz if constant else qz) if rolling else 0.0
+    rx = qx if spring else rx
+    ry = qy if spring else ry
+    rz = qz if spring else rz
+
+    # apart and not held by a bond: no force, no history
+    on = (delta > 0.0) | bonded
+    z = 1.0 if on else 0.0
+    return (fn * z, ftx * z, fty * z, ftz * z, mrx * z, mry * z, mrz * z,
+            sx * z, sy * z, sz * z, rx * z, ry * z, rz * z, bond)

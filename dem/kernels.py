@@ -32,7 +32,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .contact import contact_force
+from .contact import BOND_BROKEN, BOND_INTACT, LAW_SIZE, contact_law, law_row
 from .geometry import TRIANGLE, primitive_distance, transform_primitive
 
 STATUS_DONE = 0
@@ -52,20 +52,38 @@ FORCE_FASTMATH = {"contract", "arcp", "afn", "reassoc", "nsz"}
 
 
 #: listed pairs per chunk of the pair kernel (its per-contact buffers stay in the L1/L2 cache)
-PAIR_CHUNK = 512
-#: per-contact geometry of a chunk: unit normal n (0:3, from j to i), overlap (3), relative
-#: velocity of the contact points (4:7), omega_i - omega_j (7:10), R* (10), m* (11), lever arms
-#: li, lj from the centres to the contact point (12, 13)
-GEO_COLS = 14
-#: per-contact results of a chunk: force on i (0:3; j receives minus it), torque on i (3:6),
-#: torque on j (6:9)
-RES_COLS = 9
+PAIR_CHUNK = 256
+#: The chunk's work buffer, one row per block: quantity k of the chunk's touching pair t lies at
+#: ``work[blk, k * PAIR_CHUNK + t]``. All quantities in one array, at offsets the compiler knows
+#: apart, so the law loop needs no run-time overlap checks between arrays and compiles to
+#: vector instructions. Quantities: the geometry from ``W_GEO`` (unit normal n, 0:3, from j to
+#: i; overlap, 3; relative velocity of the contact points, 4:7; omega_i - omega_j, 7:10; R*, 10;
+#: m*, 11; lever arms li, lj from the centres to the contact point, 12 and 13), the bond state
+#: ``W_BOND`` and its installation overlap ``W_REF``, the law (:data:`contact.LAW_COLS`) from
+#: ``W_LAW``, the history from ``W_HIST`` (6, in and out) and the results from ``W_RES`` (force on
+#: i, 0:3, j receives minus it; torque on i, 3:6; torque on j, 6:9)
+W_GEO = 0
+W_BOND = 14
+W_REF = 15
+W_LAW = 16
+W_HIST = W_LAW + LAW_SIZE
+W_RES = W_HIST + 6
+W_COLS = W_RES + 9
+#: offset (elements) from one quantity to the next in the work buffer: one cache line more than
+#: a chunk, so that the quantities of one contact do not all fall into one set of the cache
+W_STRIDE = PAIR_CHUNK + 8
 
 
 @njit(cache=True, inline="always")
-def _pair_geometry(i, j, pos, vel, omg, rad, mass, geo, blk, t):
-    """Geometry and kinematics of the touching pair (i, j) into ``geo[blk, t]`` (see
-    :data:`GEO_COLS`)."""
+def _w(k, t):
+    """Offset of quantity k of contact t in a block's work buffer."""
+    return k * W_STRIDE + t
+
+
+@njit(cache=True, inline="always")
+def _pair_geometry(i, j, pos, vel, omg, rad, mass, work, blk, t):
+    """Geometry and kinematics of the touching pair (i, j) into the work buffer (quantities
+    ``W_GEO`` to ``W_GEO + 13`` of contact t)."""
     dx = pos[i, 0] - pos[j, 0]
     dy = pos[i, 1] - pos[j, 1]
     dz = pos[i, 2] - pos[j, 2]
@@ -96,52 +114,73 @@ def _pair_geometry(i, j, pos, vel, omg, rad, mass, geo, blk, t):
     cjz = wjx * ny - wjy * nx
     mi = mass[i]
     mj = mass[j]
-    geo[blk, t, 0] = nx
-    geo[blk, t, 1] = ny
-    geo[blk, t, 2] = nz
-    geo[blk, t, 3] = delta
-    geo[blk, t, 4] = vel[i, 0] - li * cix - vel[j, 0] - lj * cjx
-    geo[blk, t, 5] = vel[i, 1] - li * ciy - vel[j, 1] - lj * cjy
-    geo[blk, t, 6] = vel[i, 2] - li * ciz - vel[j, 2] - lj * cjz
-    geo[blk, t, 7] = wix - wjx
-    geo[blk, t, 8] = wiy - wjy
-    geo[blk, t, 9] = wiz - wjz
-    geo[blk, t, 10] = ri * rj / rsum
-    geo[blk, t, 11] = mi * mj / (mi + mj)
-    geo[blk, t, 12] = li
-    geo[blk, t, 13] = lj
+    g = W_GEO
+    work[blk, _w(g, t)] = nx
+    work[blk, _w(g + 1, t)] = ny
+    work[blk, _w(g + 2, t)] = nz
+    work[blk, _w(g + 3, t)] = delta
+    work[blk, _w(g + 4, t)] = vel[i, 0] - li * cix - vel[j, 0] - lj * cjx
+    work[blk, _w(g + 5, t)] = vel[i, 1] - li * ciy - vel[j, 1] - lj * cjy
+    work[blk, _w(g + 6, t)] = vel[i, 2] - li * ciz - vel[j, 2] - lj * cjz
+    work[blk, _w(g + 7, t)] = wix - wjx
+    work[blk, _w(g + 8, t)] = wiy - wjy
+    work[blk, _w(g + 9, t)] = wiz - wjz
+    work[blk, _w(g + 10, t)] = ri * rj / rsum
+    work[blk, _w(g + 11, t)] = mi * mj / (mi + mj)
+    work[blk, _w(g + 12, t)] = li
+    work[blk, _w(g + 13, t)] = lj
 
 
 @njit(cache=True, inline="always")
-def _pair_law(mi, mj, p, geo, hist, bond_state, bond_ref, table, dt, res, blk, t):
-    """Contact law of pair p (materials mi, mj) from ``geo[blk, t]`` into ``res[blk, t]`` (see
-    :data:`RES_COLS`); advances the pair's history. Returns 1 when its bond broke, else 0."""
-    nx = geo[blk, t, 0]
-    ny = geo[blk, t, 1]
-    nz = geo[blk, t, 2]
-    li = geo[blk, t, 12]
-    fn, ftx, fty, ftz, mrx, mry, mrz, broke = contact_force(
-        table, mi, mj, geo[blk, t, 3], nx, ny, nz, geo[blk, t, 4], geo[blk, t, 5],
-        geo[blk, t, 6], geo[blk, t, 7], geo[blk, t, 8], geo[blk, t, 9], geo[blk, t, 10],
-        geo[blk, t, 11], dt, hist, p, bond_state, bond_ref)
-    # torque on i from the tangential force at -li n: (-li n) x Ft; j's lever is lj
-    tix = -li * (ny * ftz - nz * fty)
-    tiy = -li * (nz * ftx - nx * ftz)
-    tiz = -li * (nx * fty - ny * ftx)
-    ratio = geo[blk, t, 13] / li
-    res[blk, t, 0] = fn * nx + ftx
-    res[blk, t, 1] = fn * ny + fty
-    res[blk, t, 2] = fn * nz + ftz
-    res[blk, t, 3] = tix + mrx
-    res[blk, t, 4] = tiy + mry
-    res[blk, t, 5] = tiz + mrz
-    res[blk, t, 6] = ratio * tix - mrx
-    res[blk, t, 7] = ratio * tiy - mry
-    res[blk, t, 8] = ratio * tiz - mrz
-    return broke
+def _pair_laws(blk, count, work, dt):
+    """The contact law of the chunk's touching pairs 0..count-1 of block ``blk``, all inputs and
+    outputs in the work buffer: geometry, law, bond and history in; forces and torques, new
+    history and bond state out. One loop over independent contacts without branches
+    (:func:`contact.contact_law`): it compiles to vector instructions."""
+    g = W_GEO
+    lw = W_LAW
+    h = W_HIST
+    r = W_RES
+    for t in range(count):
+        nx = work[blk, _w(g, t)]
+        ny = work[blk, _w(g + 1, t)]
+        nz = work[blk, _w(g + 2, t)]
+        li = work[blk, _w(g + 12, t)]
+        law = (work[blk, _w(lw, t)], work[blk, _w(lw + 1, t)], work[blk, _w(lw + 2, t)],
+               work[blk, _w(lw + 3, t)], work[blk, _w(lw + 4, t)], work[blk, _w(lw + 5, t)],
+               work[blk, _w(lw + 6, t)], work[blk, _w(lw + 7, t)], work[blk, _w(lw + 8, t)],
+               work[blk, _w(lw + 9, t)], work[blk, _w(lw + 10, t)])
+        fn, ftx, fty, ftz, mrx, mry, mrz, sx, sy, sz, rx, ry, rz, bond = contact_law(
+            law, work[blk, _w(g + 3, t)], nx, ny, nz, work[blk, _w(g + 4, t)],
+            work[blk, _w(g + 5, t)], work[blk, _w(g + 6, t)], work[blk, _w(g + 7, t)],
+            work[blk, _w(g + 8, t)], work[blk, _w(g + 9, t)], work[blk, _w(g + 10, t)],
+            work[blk, _w(g + 11, t)], dt, work[blk, _w(h, t)], work[blk, _w(h + 1, t)],
+            work[blk, _w(h + 2, t)], work[blk, _w(h + 3, t)], work[blk, _w(h + 4, t)],
+            work[blk, _w(h + 5, t)], work[blk, _w(W_BOND, t)], work[blk, _w(W_REF, t)])
+        work[blk, _w(h, t)] = sx
+        work[blk, _w(h + 1, t)] = sy
+        work[blk, _w(h + 2, t)] = sz
+        work[blk, _w(h + 3, t)] = rx
+        work[blk, _w(h + 4, t)] = ry
+        work[blk, _w(h + 5, t)] = rz
+        work[blk, _w(W_BOND, t)] = bond
+        # torque on i from the tangential force at -li n: (-li n) x Ft; j's lever is lj
+        tix = -li * (ny * ftz - nz * fty)
+        tiy = -li * (nz * ftx - nx * ftz)
+        tiz = -li * (nx * fty - ny * ftx)
+        ratio = work[blk, _w(g + 13, t)] / li
+        work[blk, _w(r, t)] = fn * nx + ftx
+        work[blk, _w(r + 1, t)] = fn * ny + fty
+        work[blk, _w(r + 2, t)] = fn * nz + ftz
+        work[blk, _w(r + 3, t)] = tix + mrx
+        work[blk, _w(r + 4, t)] = tiy + mry
+        work[blk, _w(r + 5, t)] = tiz + mrz
+        work[blk, _w(r + 6, t)] = ratio * tix - mrx
+        work[blk, _w(r + 7, t)] = ratio * tiy - mry
+        work[blk, _w(r + 8, t)] = ratio * tiz - mrz
 
 
-@njit(cache=True, parallel=True, fastmath=FORCE_FASTMATH)
+@njit(cache=True, parallel=True, fastmath=FORCE_FASTMATH, error_model="numpy")
 def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_i, pair_j, hist, bond_state,
                 bond_ref, table, dt, out, jslot, active, gravity, force, torque, blocks):
     """Gravity and every listed pair's forces into ``force``/``torque``: i's side and the
@@ -160,8 +199,9 @@ def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_i, pair_j, hist,
        bit 1: separated at this step) in a loop with no branch on the data (about a third of the
        listed pairs touch, in no pattern: a branch on it was mispredicted often); then the
        touching and the separated pairs are noted in pair order;
-    2. the geometry of every touching pair, then its contact law (independent contacts: two
-       short chains of dependent operations per contact, which the processor overlaps);
+    2. the geometry, materials and state (history, bond) of every touching pair into the
+       chunk's buffers, one row per quantity; then the contact law of them all in one loop
+       without branches, which compiles to vector instructions (:func:`_pair_laws`);
     3. the sums into the particles, in pair order: the same sums, in the same order, as a walk
        of the half list row by row.
     """
@@ -173,8 +213,7 @@ def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_i, pair_j, hist,
     code = np.empty((nblocks, PAIR_CHUNK), dtype=np.int8)
     noted_p = np.empty((nblocks, PAIR_CHUNK), dtype=np.uint64)
     separated = np.empty((nblocks, PAIR_CHUNK), dtype=np.uint64)
-    geo = np.empty((nblocks, PAIR_CHUNK, GEO_COLS))
-    res = np.empty((nblocks, PAIR_CHUNK, RES_COLS))
+    work = np.empty((nblocks, W_COLS * W_STRIDE))
     for blk in prange(nblocks):
         first = blocks[blk]
         end = blocks[blk + 1]
@@ -182,6 +221,10 @@ def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_i, pair_j, hist,
             for a in range(3):
                 force[i, a] = mass[i] * gravity[a]
                 torque[i, a] = 0.0
+        if not has_bonds:
+            for t in range(PAIR_CHUNK):
+                work[blk, _w(W_BOND, t)] = 0.0
+                work[blk, _w(W_REF, t)] = 0.0
         block_end = np.uint64(pair_start[end])
         for chunk_start in range(np.uint64(pair_start[first]), block_end, np.uint64(PAIR_CHUNK)):
             chunk_end = min(chunk_start + np.uint64(PAIR_CHUNK), block_end)
@@ -215,42 +258,55 @@ def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_i, pair_j, hist,
                 if q >= 0:
                     for k in range(6):
                         out[np.uint64(q), k] = 0.0
-            # pass 2: the contacts' geometry, then their law
+            # pass 2: the contacts' geometry, law and state into the work buffer, then their
+            # law, all in one loop
             for t in range(count):
                 p = noted_p[blk, t]
-                _pair_geometry(np.uint64(pair_i[p]), np.uint64(pair_j[p]), pos, vel, omg, rad,
-                               mass, geo, blk, t)
-            for t in range(count):
-                p = noted_p[blk, t]
-                nbroken += _pair_law(np.uint64(mat[pair_i[p]]), np.uint64(mat[pair_j[p]]), p,
-                                     geo, hist, bond_state, bond_ref, table, dt, res, blk, t)
+                i = np.uint64(pair_i[p])
+                j = np.uint64(pair_j[p])
+                _pair_geometry(i, j, pos, vel, omg, rad, mass, work, blk, t)
+                law = law_row(table, np.uint64(mat[i]), np.uint64(mat[j]))
+                for k in range(LAW_SIZE):
+                    work[blk, _w(W_LAW + k, t)] = law[k]
+                for k in range(6):
+                    work[blk, _w(W_HIST + k, t)] = hist[p, k]
+                if has_bonds:
+                    work[blk, _w(W_BOND, t)] = bond_state[p]
+                    work[blk, _w(W_REF, t)] = bond_ref[p]
+            _pair_laws(blk, count, work, dt)
             # pass 3: the sums, in pair order
             for t in range(count):
                 p = noted_p[blk, t]
                 i = np.uint64(pair_i[p])
                 j_signed = pair_j[p]
                 j = np.uint64(j_signed)
-                force[i, 0] += res[blk, t, 0]
-                force[i, 1] += res[blk, t, 1]
-                force[i, 2] += res[blk, t, 2]
-                torque[i, 0] += res[blk, t, 3]
-                torque[i, 1] += res[blk, t, 4]
-                torque[i, 2] += res[blk, t, 5]
+                for k in range(6):
+                    hist[p, k] = work[blk, _w(W_HIST + k, t)]
+                if has_bonds:
+                    bond = np.int8(work[blk, _w(W_BOND, t)])
+                    nbroken += np.int64((bond_state[p] == BOND_INTACT) & (bond == BOND_BROKEN))
+                    bond_state[p] = bond
+                force[i, 0] += work[blk, _w(W_RES, t)]
+                force[i, 1] += work[blk, _w(W_RES + 1, t)]
+                force[i, 2] += work[blk, _w(W_RES + 2, t)]
+                torque[i, 0] += work[blk, _w(W_RES + 3, t)]
+                torque[i, 1] += work[blk, _w(W_RES + 4, t)]
+                torque[i, 2] += work[blk, _w(W_RES + 5, t)]
                 if j_signed < end:
-                    force[j, 0] -= res[blk, t, 0]
-                    force[j, 1] -= res[blk, t, 1]
-                    force[j, 2] -= res[blk, t, 2]
-                    torque[j, 0] += res[blk, t, 6]
-                    torque[j, 1] += res[blk, t, 7]
-                    torque[j, 2] += res[blk, t, 8]
+                    force[j, 0] -= work[blk, _w(W_RES, t)]
+                    force[j, 1] -= work[blk, _w(W_RES + 1, t)]
+                    force[j, 2] -= work[blk, _w(W_RES + 2, t)]
+                    torque[j, 0] += work[blk, _w(W_RES + 6, t)]
+                    torque[j, 1] += work[blk, _w(W_RES + 7, t)]
+                    torque[j, 2] += work[blk, _w(W_RES + 8, t)]
                 else:
                     q = np.uint64(jslot[p])
-                    out[q, 0] = res[blk, t, 0]
-                    out[q, 1] = res[blk, t, 1]
-                    out[q, 2] = res[blk, t, 2]
-                    out[q, 3] = res[blk, t, 6]
-                    out[q, 4] = res[blk, t, 7]
-                    out[q, 5] = res[blk, t, 8]
+                    out[q, 0] = work[blk, _w(W_RES, t)]
+                    out[q, 1] = work[blk, _w(W_RES + 1, t)]
+                    out[q, 2] = work[blk, _w(W_RES + 2, t)]
+                    out[q, 3] = work[blk, _w(W_RES + 6, t)]
+                    out[q, 4] = work[blk, _w(W_RES + 7, t)]
+                    out[q, 5] = work[blk, _w(W_RES + 8, t)]
     return nbroken
 
 
@@ -288,8 +344,6 @@ def gather_forces(pos, vel, omg, rad, mass, mat, force, torque, local_damping, j
     blocks (rows ``jstart[i]`` to ``jstart[i + 1]`` of ``pair_out``), the walls and optional local
     damping, then the closing half kick v += F dt / (2 m) (none when
     dt = 0). Threads share the particles as whole work ``blocks``."""
-    empty_b = np.zeros(0, dtype=np.int8)
-    empty_r = np.zeros(0)
     for blk in prange(blocks.shape[0] - 1):
         for i in range(blocks[blk], blocks[blk + 1]):
             fx = force[i, 0]
@@ -359,10 +413,17 @@ def gather_forces(pos, vel, omg, rad, mass, mat, force, torque, local_damping, j
                 vx = vel[i, 0] - li * cix - wvx
                 vy = vel[i, 1] - li * ciy - wvy
                 vz = vel[i, 2] - li * ciz - wvz
-                fn, ftx, fty, ftz, mrx, mry, mrz, _b = contact_force(
-                    table, mati, np.uint64(prim_mat[k]), delta, nx, ny, nz, vx, vy, vz,
+                fn, ftx, fty, ftz, mrx, mry, mrz, sx, sy, sz, hx, hy, hz, _b = contact_law(
+                    law_row(table, mati, np.uint64(prim_mat[k])), delta, nx, ny, nz, vx, vy, vz,
                     omg[i, 0] - wwx, omg[i, 1] - wwy, omg[i, 2] - wwz, rad[i], mass[i], dt,
-                    cand_hist, c, empty_b, empty_r)
+                    cand_hist[c, 0], cand_hist[c, 1], cand_hist[c, 2], cand_hist[c, 3],
+                    cand_hist[c, 4], cand_hist[c, 5], 0, 0.0)
+                cand_hist[c, 0] = sx
+                cand_hist[c, 1] = sy
+                cand_hist[c, 2] = sz
+                cand_hist[c, 3] = hx
+                cand_hist[c, 4] = hy
+                cand_hist[c, 5] = hz
                 cfx = fn * nx + ftx
                 cfy = fn * ny + fty
                 cfz = fn * nz + ftz

@@ -214,6 +214,8 @@ def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_i, pair_j, hist,
     noted_p = np.empty((nblocks, PAIR_CHUNK), dtype=np.uint64)
     separated = np.empty((nblocks, PAIR_CHUNK), dtype=np.uint64)
     work = np.empty((nblocks, W_COLS * W_STRIDE))
+    slot_law = np.full((nblocks, PAIR_CHUNK), -1, dtype=np.int64)
+    nmat = np.uint64(table.shape[0])
     for blk in prange(nblocks):
         first = blocks[blk]
         end = blocks[blk + 1]
@@ -265,9 +267,16 @@ def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_i, pair_j, hist,
                 i = np.uint64(pair_i[p])
                 j = np.uint64(pair_j[p])
                 _pair_geometry(i, j, pos, vel, omg, rad, mass, work, blk, t)
-                law = law_row(table, np.uint64(mat[i]), np.uint64(mat[j]))
-                for k in range(LAW_SIZE):
-                    work[blk, _w(W_LAW + k, t)] = law[k]
+                # the slot's law columns are written only when its material pair changes
+                # (a system of one material writes them once per block and call)
+                mi = np.uint64(mat[i])
+                mj = np.uint64(mat[j])
+                law_id = np.int64(mi * nmat + mj)
+                if slot_law[blk, t] != law_id:
+                    slot_law[blk, t] = law_id
+                    law = law_row(table, mi, mj)
+                    for k in range(LAW_SIZE):
+                        work[blk, _w(W_LAW + k, t)] = law[k]
                 for k in range(6):
                     work[blk, _w(W_HIST + k, t)] = hist[p, k]
                 if has_bonds:

@@ -238,3 +238,41 @@ def test_wall_candidates_match_brute_force_for_bounded_and_unbounded_planes():
         assert len(cp) == len(got)  # no couple twice
         assert got == want
     assert all(sum(1 for _, k in want if k == kk) > 20 for kk in range(len(walls)))
+
+
+# ---------------------------------------------------------------- laws per material pair
+def test_each_pair_uses_its_own_material_pairs_law_in_a_mixed_packing():
+    """In a packed lattice of two materials whose three laws have other stiffnesses, at rest and
+    without gravity, every particle's force is the sum of kn(mi, mj) * overlap along its
+    contacts' normals: each pair read its own law, whatever contact came before it in the pair
+    kernel's buffers (thousands of contacts, many chunks, the materials in random order)."""
+    from dem import kernels
+
+    kn = {(0, 0): 1e4, (0, 1): 3e4, (1, 1): 9e4}
+    sim = Simulation((-0.1, -0.1, -0.1), (0.1, 0.1, 0.1), gravity=(0.0, 0.0, 0.0), threads=2)
+    a = sim.add_material(Material("a", density=1000.0))
+    b = sim.add_material(Material("b", density=1000.0))
+    for (x, y), k in kn.items():
+        sim.set_contact(x, y, ContactLaw("linear", kn=k, ks=k, restitution=0.5, friction=0.5))
+    r, spacing, side = 0.001, 0.00198, 14   # 1 % overlaps
+    grid = np.stack(np.meshgrid(*[np.arange(side)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    pos = grid * spacing - 0.5 * side * spacing
+    pos = pos + np.random.default_rng(3).normal(scale=2e-6, size=pos.shape)  # unequal overlaps
+    is_b = np.random.default_rng(4).random(len(pos)) < 0.5
+    sim.add_particles(pos[~is_b], np.full((~is_b).sum(), r), a)
+    sim.add_particles(pos[is_b], np.full(is_b.sum(), r), b)
+    sim.prepare()
+    sim._prime_forces(np.array([0.0, 0.0, 0.0, 0.0, (0.5 * sim.skin) ** 2]),
+                      np.zeros(1, dtype=np.int64))
+    i, j = sim.pair_i.astype(np.int64), sim.pair_j.astype(np.int64)
+    d = sim.pos[i] - sim.pos[j]
+    dist = np.linalg.norm(d, axis=1)
+    touch = dist < 2 * r
+    assert touch.sum() > 20 * kernels.PAIR_CHUNK  # many chunks (7,644 contacts)
+    k = np.array([kn[tuple(sorted((int(p), int(q))))] for p, q in zip(sim.mat[i], sim.mat[j])])
+    f = (k * (2 * r - dist) * touch / dist)[:, None] * d
+    want = np.zeros_like(sim.pos)
+    np.add.at(want, i, f)
+    np.add.at(want, j, -f)
+    assert len(set(k[touch].tolist())) == 3
+    np.testing.assert_allclose(sim.force, want, rtol=0, atol=1e-9 * np.abs(want).max())

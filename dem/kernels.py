@@ -51,10 +51,11 @@ PAIR_OUT_COLS = 6
 FORCE_FASTMATH = {"contract", "arcp", "afn", "reassoc", "nsz"}
 
 
-#: listed pairs per chunk of the pair kernel (its per-contact buffers stay in the L1/L2 cache)
+#: listed pairs per chunk of the pair kernel (its per-contact buffers stay in the L2 cache; 256
+#: was 1-2 % faster than 512 on the 20k bed)
 PAIR_CHUNK = 256
 #: The chunk's work buffer, one row per block: quantity k of the chunk's touching pair t lies at
-#: ``work[blk, k * PAIR_CHUNK + t]``. All quantities in one array, at offsets the compiler knows
+#: ``work[blk, k * W_STRIDE + t]`` (:func:`_w`). All quantities in one array, at offsets the compiler knows
 #: apart, so the law loop needs no run-time overlap checks between arrays and compiles to
 #: vector instructions. Quantities: the geometry from ``W_GEO`` (unit normal n, 0:3, from j to
 #: i; overlap, 3; relative velocity of the contact points, 4:7; omega_i - omega_j, 7:10; R*, 10;
@@ -63,9 +64,9 @@ PAIR_CHUNK = 256
 #: ``W_LAW``, the history from ``W_HIST`` (6, in and out) and the results from ``W_RES`` (force on
 #: i, 0:3, j receives minus it; torque on i, 3:6; torque on j, 6:9)
 W_GEO = 0
-W_BOND = 14
-W_REF = 15
-W_LAW = 16
+W_BOND = W_GEO + 14
+W_REF = W_BOND + 1
+W_LAW = W_REF + 1
 W_HIST = W_LAW + LAW_SIZE
 W_RES = W_HIST + 6
 W_COLS = W_RES + 9
@@ -199,11 +200,13 @@ def pair_forces(pos, vel, omg, rad, mass, mat, pair_start, pair_i, pair_j, hist,
        bit 1: separated at this step) in a loop with no branch on the data (about a third of the
        listed pairs touch, in no pattern: a branch on it was mispredicted often); then the
        touching and the separated pairs are noted in pair order;
-    2. the geometry, materials and state (history, bond) of every touching pair into the
-       chunk's buffers, one row per quantity; then the contact law of them all in one loop
-       without branches, which compiles to vector instructions (:func:`_pair_laws`);
-    3. the sums into the particles, in pair order: the same sums, in the same order, as a walk
-       of the half list row by row.
+    2. the geometry, law and state (history, bond) of every touching pair into the block's
+       work buffer, one row per quantity (a slot's law only when its material pair changed);
+       then the contact law of them all in one loop without branches, which compiles to vector
+       instructions (:func:`_pair_laws`);
+    3. the new histories and bond states back into the pair arrays, and the sums into the
+       particles, in pair order: the same sums, in the same order, as a walk of the half list
+       row by row.
     """
     has_bonds = bond_state.shape[0] > 0
     nbroken = 0

@@ -276,3 +276,10 @@ def test_each_pair_uses_its_own_material_pairs_law_in_a_mixed_packing():
     np.add.at(want, j, -f)
     assert len(set(k[touch].tolist())) == 3
     np.testing.assert_allclose(sim.force, want, rtol=0, atol=1e-9 * np.abs(want).max())
+
+
+def test_law_row_reads_the_law_columns_in_their_documented_order():
+    from dem.contact import LAW_COLS, law_row
+
+    table = np.random.default_rng(0).random((2, 3, 12))
+    assert law_row(table, 1, 2) == tuple(table[1, 2, list(LAW_COLS)])

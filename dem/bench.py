@@ -53,10 +53,8 @@ def engine_bytes(sim: Simulation) -> int:
     buffers = {}
     for obj in (sim.__dict__, sim.walls.__dict__):
         for v in obj.values():
-            if isinstance(v, PairSearch):
-                bases = [b for r in (v._scratch, v._rows, v._cols) for b in r._bases if b is not None]
-            elif isinstance(v, Recycled):
-                bases = [b for b in v._bases if b is not None]
+            if isinstance(v, (PairSearch, Recycled)):
+                bases = v.buffers()
             elif isinstance(v, np.ndarray):
                 bases = [v]
             else:

@@ -292,9 +292,9 @@ class PairSearch:
             self.pairs_per_particle = m / n
         return start, pair_i, pair_j
 
-    @property
-    def nbytes(self) -> int:
-        return self._scratch.nbytes + self._rows.nbytes + self._cols.nbytes
+    def buffers(self) -> list:
+        """The reused buffers allocated so far (for memory accounting)."""
+        return self._scratch.buffers() + self._rows.buffers() + self._cols.buffers()
 
 
 @njit(cache=True)

@@ -50,7 +50,6 @@ class Recycled:
             self._bases[slot] = base
         return base[:rows]
 
-    @property
-    def nbytes(self) -> int:
-        """Bytes held by both buffers."""
-        return sum(b.nbytes for b in self._bases if b is not None)
+    def buffers(self) -> list:
+        """The buffers allocated so far (for memory accounting)."""
+        return [b for b in self._bases if b is not None]

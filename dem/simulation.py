@@ -419,18 +419,21 @@ class Simulation:
         self._tool_ref = [t.motion.pose(self.time) for t in self.tools]
         self.rebuilds += 1
 
+    def _reused(self, attr: str, make):
+        """The rebuild's reused buffers held in ``attr`` (:mod:`dem.recycle`; made by ``make()``
+        on first use, also after a checkpoint load: they are not saved)."""
+        if getattr(self, attr, None) is None:
+            setattr(self, attr, make())
+        return getattr(self, attr)
+
     def _pair_search(self) -> PairSearch:
-        """The pair search with its reused buffers (not saved in checkpoints)."""
-        if getattr(self, "_pair_search_buffers", None) is None:
-            self._pair_search_buffers = PairSearch()
-        return self._pair_search_buffers
+        """The pair search with its reused buffers."""
+        return self._reused("_pair_search_buffers", PairSearch)
 
     def _hist_buffers(self) -> Recycled:
-        """The two reused buffers of the pair histories (:mod:`dem.recycle`; not saved in
-        checkpoints). ``pair_hist`` is a view of one of them, valid until the next rebuild."""
-        if getattr(self, "_pair_hist_buffers", None) is None:
-            self._pair_hist_buffers = Recycled((6,))
-        return self._pair_hist_buffers
+        """The two buffers of the pair histories: ``pair_hist`` is a view of one of them, valid
+        until the next rebuild."""
+        return self._reused("_pair_hist_buffers", lambda: Recycled((6,)))
 
     def derive_list_arrays(self) -> None:
         """The arrays that follow from the pair and wall lists (not saved in checkpoints): the

@@ -16,9 +16,10 @@ import sys
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from dem.anchor import AnchorConfig, force_frame, plan_motion, summarize  # noqa: E402
-from dem.bin_fill import load_bed  # noqa: E402
-from dem.io import load_checkpoint, write_csv  # noqa: E402
+from dem.trials.anchor import AnchorConfig, force_frame, plan_motion, summarize  # noqa: E402
+from dem.trials.fill import load_bed  # noqa: E402
+from dem.io.checkpoint import load_checkpoint # noqa: E402
+from dem.util.files import write_csv # noqa: E402
 
 
 def main(argv=None):

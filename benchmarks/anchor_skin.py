@@ -21,7 +21,8 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from dem.io import atomic_open, load_checkpoint  # noqa: E402
+from dem.util.files import atomic_open # noqa: E402
+from dem.io.checkpoint import load_checkpoint # noqa: E402
 
 
 def _one(ckpt: str, factor: float, steps: int, threads: int) -> dict:

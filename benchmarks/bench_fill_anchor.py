@@ -22,9 +22,9 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from dem.anchor import AnchorConfig, quick_config, run_anchor  # noqa: E402
-from dem.bin_fill import FillSpec, paper_spec, quick_spec, run_fill  # noqa: E402
-from dem.card import load_card  # noqa: E402
+from dem.trials.anchor import AnchorConfig, quick_config, run_anchor  # noqa: E402
+from dem.trials.fill import FillSpec, paper_spec, quick_spec, run_fill  # noqa: E402
+from dem.io.card import load_card  # noqa: E402
 
 PAPER_LAYERS = [10000, 10000, 40000, 40000]
 

@@ -57,8 +57,8 @@ def main(argv=None) -> None:
     if not os.path.isfile(a.ckpt):
         raise SystemExit(f"--ckpt must be an existing checkpoint file, got {a.ckpt}")
     import numba
-    from dem import kernels as this
-    from dem.io import load_checkpoint
+    from dem.engine import kernels as this
+    from dem.io.checkpoint import load_checkpoint
     other = import_other(a.other)
 
     sim = load_checkpoint(a.ckpt)

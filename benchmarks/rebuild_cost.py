@@ -29,7 +29,7 @@ def main(argv=None) -> None:
     if a.threads < 1:
         raise SystemExit(f"--threads must be >= 1, got {a.threads}")
     import dem
-    from dem.io import load_checkpoint
+    from dem.io.checkpoint import load_checkpoint
     sim = load_checkpoint(a.ckpt)
     sim.threads = a.threads
     sim.run(steps=100)

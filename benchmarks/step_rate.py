@@ -3,7 +3,7 @@
     python benchmarks/step_rate.py --make N --ckpt BED.ckpt      # settled bench bed of N particles
     python benchmarks/step_rate.py --ckpt BED.ckpt --steps 3000  # time 3000 steps from it
 
-``--make`` builds ``dem bench bed``'s system (``dem.bench.build_bed``, constant-torque rolling),
+``--make`` builds ``dem bench bed``'s system (``dem.trials.bench.build_bed``, constant-torque rolling),
 settles it for 30,000 steps and saves a checkpoint. Timing loads the checkpoint, runs 100 untimed
 steps (compilation, first rebuild), then times ``--steps`` steps and prints one JSON line
 (particles, steps, seconds, particle-steps/s, rebuilds in the window, which ``dem`` was imported).
@@ -29,8 +29,8 @@ def main(argv=None) -> None:
     if a.steps < 1:
         raise SystemExit(f"--steps must be >= 1, got {a.steps}")
     import dem
-    from dem.bench import build_bed
-    from dem.io import load_checkpoint
+    from dem.trials.bench import build_bed
+    from dem.io.checkpoint import load_checkpoint
     if a.make is not None:
         if a.make < 1:
             raise SystemExit(f"--make must be >= 1 particles, got {a.make}")

@@ -7,7 +7,7 @@ Public API::
     res.to_dict()  /  res.to_json()
 """
 
-from .errors import (
+from calib.errors import (
     FloorNotFoundError,
     FlowNotStoppedError,
     InputError,
@@ -17,7 +17,7 @@ from .errors import (
     PileCutError,
     ScaleNotFoundError,
 )
-from .measure import MeasurementResult, measure_file, measure_image, measure_video, render_audit, write_audit
+from calib.vision.measure import MeasurementResult, measure_file, measure_image, measure_video, render_audit, write_audit
 
 __all__ = [
     "MeasurementResult", "measure_image", "measure_video", "measure_file", "render_audit", "write_audit",

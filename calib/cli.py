@@ -14,7 +14,7 @@ import json
 import os
 import sys
 
-from .errors import MeasurementError
+from calib.errors import MeasurementError
 
 __all__ = ["main", "SUBCOMMANDS"]
 
@@ -39,7 +39,7 @@ def _add_measure(p: argparse.ArgumentParser) -> None:
 
 
 def _run_measure(a: argparse.Namespace) -> int:
-    from .measure import measure_file, write_audit
+    from calib.vision.measure import measure_file, write_audit
 
     lo, hi = a.window
     if not (0 <= lo < hi <= 1):
@@ -69,32 +69,32 @@ def _run_measure(a: argparse.Namespace) -> int:
 
 
 def _add_fit(p):
-    from .fit import add_fit_arguments
+    from calib.fit.study import add_fit_arguments
     add_fit_arguments(p)
 
 
 def _run_fit(a):
-    from .fit import run_fit
+    from calib.fit.study import run_fit
     return run_fit(a)
 
 
 def _add_worker(p):
-    from .fit import add_worker_arguments
+    from calib.fit.study import add_worker_arguments
     add_worker_arguments(p)
 
 
 def _run_worker(a):
-    from .fit import run_worker
+    from calib.fit.study import run_worker
     return run_worker(a)
 
 
 def _add_report(p):
-    from .report import add_report_arguments
+    from calib.report import add_report_arguments
     add_report_arguments(p)
 
 
 def _run_report(a):
-    from .report import run_report
+    from calib.report import run_report
     return run_report(a)
 
 

@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from .errors import MeasurementError
+from calib.errors import MeasurementError
 
 __all__ = ["add_report_arguments", "run_report", "write_report"]
 
@@ -44,12 +44,12 @@ def add_report_arguments(p):
 
 
 def run_report(a) -> int:
-    from .fit import _quiet_optuna
-    from .storage import load_existing, open_storage, resolve_url
+    from calib.fit.study import _quiet_optuna
+    from calib.fit.storage import load_existing, open_storage, resolve_url
 
     _quiet_optuna()
     url = resolve_url(a.storage)
-    from .storage import sqlite_path
+    from calib.fit.storage import sqlite_path
 
     p = sqlite_path(url)
     if p is not None and not os.path.exists(p):
@@ -78,7 +78,7 @@ def _save(fig, out, name):
 
 
 def _audit_of_image(img, px_per_m=None):
-    from .measure import measure_image, render_audit
+    from calib.vision.measure import measure_image, render_audit
 
     try:
         r = measure_image(img, px_per_m=px_per_m)
@@ -90,14 +90,14 @@ def _audit_of_image(img, px_per_m=None):
 def _frames_figure(study, url, best, definition, out):
     import cv2
 
-    from .storage import frames_dir
+    from calib.fit.storage import frames_dir
 
     plt = _plt()
     panels = []
     video = (definition.get("targets") or {}).get("source", {}).get("video")
     if video and os.path.exists(video):
         try:
-            from .measure import measure_video, render_audit
+            from calib.vision.measure import measure_video, render_audit
 
             r = measure_video(video)
             panels.append(("filmed (video, last frame, fitted flanks)", render_audit(r)))
@@ -263,8 +263,8 @@ def _fmt(v, nd=4):
 def write_report(study, url, out) -> str:
     import optuna
 
-    from .fit import acceptable_trials, best_trial
-    from .space import Param
+    from calib.fit.study import acceptable_trials, best_trial
+    from calib.fit.space import Param
 
     os.makedirs(out, exist_ok=True)
     d = study.user_attrs["definition"]
@@ -391,6 +391,6 @@ def write_report(study, url, out) -> str:
 
 
 def _redact(url):
-    from .storage import redact
+    from calib.fit.storage import redact
 
     return redact(url)

@@ -3,6 +3,20 @@
 Public API::
 
     from dem import Simulation, Material, ContactLaw, PrescribedMotion, geometry, psd
+    from dem import load_card, run_hopper_trial, FillSpec, run_fill, run_anchor
+
+Layers, each importing only those below it:
+
+- ``dem.util``    errors, CPU threads, atomic file writes (no engine);
+- ``dem.engine``  the simulation: state and facade, neighbour search, contact law, kernels,
+                   walls and geometry, materials, particle sizes and packings, checkpoints;
+- ``dem.io``      file formats: material cards, tool specs, VTK / npz snapshots, checkpoint files;
+- ``dem.render``  the rasteriser and video writer;
+- ``dem.trials``  lab trials and anchor runs built on the engine (hopper, orifice, bin fill,
+                   anchor, pile, impact, bench), sharing ``dem.trials.common``;
+- ``dem.cli``     the ``dem`` command.
+
+The names above are imported lazily, so ``import dem.util.files`` does not load the engine.
 """
 import os as _os
 
@@ -17,12 +31,17 @@ if "NUMBA_THREADING_LAYER" not in _os.environ and "NUMBA_THREADING_LAYER_PRIORIT
 
 
 def source_digest(package_dir: str | None = None) -> str:
-    """Hash (16 hex digits) of every ``dem/*.py``: names the version of the engine's source."""
+    """Hash (16 hex digits) of every ``*.py`` under ``dem/`` (sub-folders included, by relative
+    path): names the version of the engine's source."""
     import hashlib
 
     here = package_dir or _os.path.dirname(_os.path.abspath(__file__))
+    names = []
+    for folder, dirs, files in _os.walk(here):
+        dirs[:] = sorted(d for d in dirs if d != "__pycache__")
+        names += [_os.path.relpath(_os.path.join(folder, f), here) for f in files if f.endswith(".py")]
     digest = hashlib.sha1()
-    for name in sorted(n for n in _os.listdir(here) if n.endswith(".py")):
+    for name in sorted(n.replace(_os.sep, "/") for n in names):
         with open(_os.path.join(here, name), "rb") as f:
             digest.update(name.encode() + b"\0" + f.read())
     return digest.hexdigest()[:16]
@@ -49,12 +68,45 @@ def _kernel_cache_dir(package_dir: str | None = None) -> str:
 
 _numba.config.CACHE_DIR = _kernel_cache_dir()
 
-from . import geometry, psd  # noqa: E402
-from .errors import SimulationError  # noqa: E402
-from .kinematics import PrescribedMotion  # noqa: E402
-from .materials import ContactLaw, Material  # noqa: E402
-from .simulation import Simulation  # noqa: E402
+#: public name -> module that defines it (imported on first use)
+_PUBLIC = {
+    "Simulation": "dem.engine.simulation",
+    "Material": "dem.engine.materials",
+    "ContactLaw": "dem.engine.materials",
+    "PrescribedMotion": "dem.engine.kinematics",
+    "SimulationError": "dem.util.errors",
+    "load_card": "dem.io.card",
+    "Card": "dem.io.card",
+    "load_tool_spec": "dem.io.tool_spec",
+    "run_hopper_trial": "dem.trials.hopper",
+    "FillSpec": "dem.trials.fill",
+    "run_fill": "dem.trials.fill",
+    "load_bed": "dem.trials.fill",
+    "run_anchor": "dem.trials.anchor",
+    "AnchorConfig": "dem.trials.anchor",
+}
+
+
+#: public sub-modules, re-exported under their short names
+_MODULES = {"geometry": "dem.engine.geometry", "psd": "dem.engine.psd"}
+
+
+def __getattr__(name: str):
+    import importlib
+    if name in _MODULES:
+        value = importlib.import_module(_MODULES[name])
+    elif name in _PUBLIC:
+        value = getattr(importlib.import_module(_PUBLIC[name]), name)
+    else:
+        raise AttributeError(f"module 'dem' has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(list(globals()) + list(_PUBLIC) + list(_MODULES))
+
 
 __all__ = ["Simulation", "Material", "ContactLaw", "PrescribedMotion", "SimulationError",
-           "geometry", "psd"]
+           "geometry", "psd", "load_card", "run_hopper_trial", "FillSpec", "run_fill", "run_anchor"]
 __version__ = "0.1.0"

@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from dem.active_zone import horizontal_distance, split_zone, tool_footprint
-from dem.kinematics import PrescribedMotion
-from dem.materials import ContactLaw, Material
-from dem.simulation import Simulation
-from dem.tool_spec import load_tool_spec
+from dem.trials.active_zone import horizontal_distance, split_zone, tool_footprint
+from dem.engine.kinematics import PrescribedMotion
+from dem.engine.materials import ContactLaw, Material
+from dem.engine.simulation import Simulation
+from dem.io.tool_spec import load_tool_spec
 
 R, RHO, KN, G = 0.01, 2500.0, 1e5, 9.81
 MASS = RHO * 4.0 / 3.0 * math.pi * R**3

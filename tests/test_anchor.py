@@ -13,12 +13,12 @@ import pandas as pd
 import pytest
 
 from dem import geometry as geo
-from dem.anchor import AnchorConfig, run_anchor
-from dem.bin_fill import run_fill
-from dem.kinematics import PrescribedMotion
-from dem.materials import ContactLaw, Material
-from dem.simulation import Simulation
-from dem.tool_spec import load_tool_spec, spec_from_dict
+from dem.trials.anchor import AnchorConfig, run_anchor
+from dem.trials.fill import run_fill
+from dem.engine.kinematics import PrescribedMotion
+from dem.engine.materials import ContactLaw, Material
+from dem.engine.simulation import Simulation
+from dem.io.tool_spec import load_tool_spec, spec_from_dict
 from test_bin_fill import _card, _spec
 
 CFG = dict(depth_m=0.02, drag_m=0.05, insert_speed_m_s=0.2, drag_speed_m_s=0.2,
@@ -65,7 +65,7 @@ def test_positions_only_bed_warns_and_loses_its_bonds_faster(bed, three_rod_run,
     break faster at the start (the contacts slip to rebuild their friction springs)."""
     import dataclasses
 
-    from dem.bin_fill import load_bed
+    from dem.trials.fill import load_bed
 
     _, full, f_full = three_rod_run
     msgs = []
@@ -178,7 +178,7 @@ def test_single_rod_drag_albert_scaling(bed, tmp_path):
                    progress=False, plots=False)
     f = pd.read_csv(tmp_path / "forces.csv")
     drag = f[(f.phase == "drag") & (f.drag_distance_m > 0.5 * CFG["drag_m"])]
-    from dem.bin_fill import load_bed
+    from dem.trials.fill import load_bed
     b = load_bed(bed)
     rho_b = 1000.0 * np.sum(4 / 3 * np.pi * b.rad**3) / (b.length * b.width * s["surface_z_m"])
     eta = drag.holding_N.mean() / (rho_b * 9.81 * 0.0065 * CFG["depth_m"] ** 2)
@@ -307,7 +307,7 @@ def test_cli_bad_input_exit_2(args, word, tmp_path):
 def test_orientation_tilts_the_rods_about_y_with_positive_tops_forward(deg):
     """+10 deg tilts the rods' tops towards +x (the drag direction), so the tips trail; the
     tilt holds through every phase and the tip (the reference point) follows the same path."""
-    from dem.anchor import anchor_motion
+    from dem.trials.anchor import anchor_motion
 
     cfg = AnchorConfig(orientation_deg=deg)
     motion, bounds = anchor_motion(cfg, surface_z=0.1, start_x=-0.1)

@@ -13,8 +13,8 @@ import os
 import numpy as np
 import pytest
 
-from dem.bin_fill import FillSpec, load_bed, run_fill, spec_for_scale, surface_height
-from dem.card import card_from_dict, load_card
+from dem.trials.fill import FillSpec, load_bed, run_fill, spec_for_scale, surface_height
+from dem.io.card import card_from_dict, load_card
 
 #: packing fraction assumed for the expected surface height (poured frictional spheres in a
 #: small bin, surface = mean of column tops): bulk density = PHI x solid density
@@ -107,7 +107,7 @@ def test_resume_from_layer_checkpoint(tmp_path):
     card = _card()
     full = run_fill(str(tmp_path / "ref.npz"), card=card, spec=spec, seed=5, threads=1, progress=False)
     # simulate an interruption after layer 0: run only the first layer into the checkpoint
-    import dem.bin_fill as bf
+    import dem.trials.fill as bf
     orig = bf._fill_layer
     calls = []
 
@@ -171,7 +171,7 @@ def test_bed_contact_state_continues_the_settled_state(filled):
     half-step velocities of velocity Verlet, a 1 % difference in these small net forces)."""
     import dataclasses
 
-    from dem.bin_fill import Bed, build_bed_simulation, contact_state_of
+    from dem.trials.fill import Bed, build_bed_simulation, contact_state_of
 
     out, _ = filled
     bed = load_bed(out)
@@ -200,7 +200,7 @@ def test_bed_contact_state_continues_the_settled_state(filled):
 def test_positions_only_bed_of_format_1_still_loads(filled, tmp_path):
     """Beds written before the contact state (format dem-bed-1) load, with ``contacts = None``,
     and a run from them restores nothing."""
-    from dem.bin_fill import build_bed_simulation
+    from dem.trials.fill import build_bed_simulation
 
     bed = load_bed(filled[0])
     old = tmp_path / "old.npz"

@@ -12,8 +12,8 @@ import math
 import numpy as np
 import pytest
 
-from dem.materials import ContactLaw, Material
-from dem.simulation import Simulation
+from dem.engine.materials import ContactLaw, Material
+from dem.engine.simulation import Simulation
 
 R, RHO, KN = 0.01, 2500.0, 1e5
 MASS = RHO * 4.0 / 3.0 * math.pi * R**3

@@ -45,7 +45,7 @@ def test_demo_video_true_card_trial(tmp_path):
     assert 2.0 < a["vision_deg"] < 20.0 and 2.0 < a["geometric_deg"] < 20.0
     assert a["angle_deg"] == a["vision_deg"]
     assert a["frame"] and any(p.name == a["frame"] for p in tmp_path.rglob("trial_*.png"))
-    from dem.card import load_card
+    from dem.io.card import load_card
     card = load_card(str(tmp_path / "fitted.json"))
     assert card.data["provenance"]["calibration"]["video_sha256"]
 

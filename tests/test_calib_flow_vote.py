@@ -3,9 +3,9 @@ outcome is the majority of up to ``flow_votes`` fills (calib.simulate), decided 
 possible."""
 import pytest
 
-from calib import simulate as sim_mod
-from calib.simulate import SimConfig
-from calib.targets import TargetSet as Targets
+from calib.fit import trial as sim_mod
+from calib.fit.trial import SimConfig
+from calib.fit.targets import TargetSet as Targets
 
 
 def _fake_seed(outcomes, calls):

@@ -46,7 +46,7 @@ def test_fit_resumes_without_repeating(tmp_path):
     cal = card["provenance"]["calibration"]
     assert set(cal["fitted"]) == {"bond_tensile_N", "bond_shear_N", "friction", "kn_N_per_m", "ks_N_per_m"}
     assert cal["study"] == "s" and cal["code_version"] and cal["date"] and "note" in cal
-    from dem.card import load_card
+    from dem.io.card import load_card
     c = load_card(str(tmp_path / "c.json"))     # what `dem anchor --card` loads
     assert c.data["contact"]["friction"] == pytest.approx(cal["fitted"]["friction"])
     assert os.path.exists(tmp_path / "s" / "trial_0.png")

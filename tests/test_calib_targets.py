@@ -4,9 +4,9 @@ import math
 
 import pytest
 
-from calib.objective import score
-from calib.space import build_space
-from calib.targets import TargetError, TargetSet, build_targets, parse_target
+from calib.fit.objective import score
+from calib.fit.space import build_space
+from calib.fit.targets import TargetError, TargetSet, build_targets, parse_target
 
 
 def test_parse_target():

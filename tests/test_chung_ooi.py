@@ -9,7 +9,7 @@ import math
 
 import pytest
 
-from dem.impact import run_impact
+from dem.trials.impact import run_impact
 
 STEPS = 500  # steps per estimated contact time; the errors below are ~1e-3 at this resolution
 

@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from dem.cli import main
+from dem.cli.main import main
 
 AL = ["impact", "--model", "hertz", "--target", "wall", "--radius", "0.1", "--density", "2699",
       "--youngs", "70e9", "--poisson", "0.3", "--restitution", "1.0", "--friction", "0",

@@ -1,4 +1,4 @@
-"""dem.cpu: the thread count from the machine's load."""
+"""dem.util.cpu: the thread count from the machine's load."""
 import subprocess
 import sys
 import time
@@ -8,7 +8,7 @@ import os
 import numba
 import pytest
 
-from dem import cpu
+from dem.util import cpu
 
 
 def test_idle_threads_is_within_one_and_the_limit():

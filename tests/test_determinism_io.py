@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 
 from dem import ContactLaw, Material, Simulation, SimulationError, geometry, psd
-from dem.io import load_checkpoint, write_snapshot_npz, write_vtk
-from dem.packing import lattice_positions
+from dem.io.checkpoint import load_checkpoint
+from dem.io.snapshots import write_snapshot_npz, write_vtk
+from dem.engine.packing import lattice_positions
 
 
 def build(threads, n=600, seed=3):
@@ -31,7 +32,7 @@ def by_id(sim, arr):
 
 
 def test_work_blocks_balance_the_cost_and_never_change_a_result(monkeypatch):
-    from dem import neighbors
+    from dem.engine import neighbors
     cost = np.r_[np.full(500, 3.0), np.full(500, 1.0)]  # a bed: busy bottom, light top
     cuts = neighbors.balanced_blocks(cost, 4)
     assert cuts[0] == 0 and cuts[-1] == cost.size and np.all(np.diff(cuts) >= 0)
@@ -55,7 +56,7 @@ def test_pair_blocks_sum_the_same_forces_in_place_or_through_rows(monkeypatch):
     through the gather's rows: the forces agree to rounding (a wrong sign or a lost reaction
     would differ by the size of a contact force). A pressed lattice (every particle touches
     its neighbours) with random velocities and spins, so every force and torque term is on."""
-    from dem import neighbors
+    from dem.engine import neighbors
     rng = np.random.default_rng(5)
     sim = Simulation((-0.02, -0.02, -0.02), (0.02, 0.02, 0.02), threads=2, skin=0.0002)
     m = sim.add_material(Material("p", density=2500, youngs=5e6, poisson=0.3))

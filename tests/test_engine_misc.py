@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from dem import ContactLaw, Material, PrescribedMotion, Simulation, geometry, psd
-from dem.stl import write_stl
+from dem.engine.stl import write_stl
 
 
 # ---------------------------------------------------------------- size distributions
@@ -153,7 +153,7 @@ def test_pair_search_matches_brute_force_and_its_overflow_path():
     each once, rows sorted; the same list when every block's scratch segment is too short
     (the search goes again straight into the list); and a list stays intact through the next
     search (its buffers alternate)."""
-    from dem.neighbors import CellGrid, PairSearch, bin_particles
+    from dem.engine.neighbors import CellGrid, PairSearch, bin_particles
 
     rng = np.random.default_rng(7)
     lo, hi = np.zeros(3), np.array([0.03, 0.02, 0.025])
@@ -184,7 +184,7 @@ def test_pair_search_matches_brute_force_and_its_overflow_path():
 
 
 def test_recycled_buffers_never_hand_out_the_array_they_replace():
-    from dem.recycle import Recycled
+    from dem.engine.recycle import Recycled
 
     buf = Recycled((6,))
     a = buf.take(100)
@@ -201,8 +201,8 @@ def test_wall_candidates_match_brute_force_for_bounded_and_unbounded_planes():
     """The candidate list (every particle within skin of a primitive, gap > -radius) is the
     brute-force set, whether the primitive's box bounds the cell search (a plane normal to an
     axis, a triangle) or not (a tilted plane), for cells numbered in any axis order."""
-    from dem.neighbors import CellGrid, bin_particles, cell_strides
-    from dem.walls import PrimitiveTable, wall_candidates
+    from dem.engine.neighbors import CellGrid, bin_particles, cell_strides
+    from dem.engine.walls import PrimitiveTable, wall_candidates
 
     rng = np.random.default_rng(4)
     lo, hi = np.zeros(3), np.array([0.1, 0.08, 0.12])
@@ -246,7 +246,7 @@ def test_each_pair_uses_its_own_material_pairs_law_in_a_mixed_packing():
     without gravity, every particle's force is the sum of kn(mi, mj) * overlap along its
     contacts' normals: each pair read its own law, whatever contact came before it in the pair
     kernel's buffers (thousands of contacts, many chunks, the materials in random order)."""
-    from dem import kernels
+    from dem.engine import kernels
 
     kn = {(0, 0): 1e4, (0, 1): 3e4, (1, 1): 9e4}
     sim = Simulation((-0.1, -0.1, -0.1), (0.1, 0.1, 0.1), gravity=(0.0, 0.0, 0.0), threads=2)
@@ -279,7 +279,7 @@ def test_each_pair_uses_its_own_material_pairs_law_in_a_mixed_packing():
 
 
 def test_law_row_reads_the_law_columns_in_their_documented_order():
-    from dem.contact import LAW_COLS, law_row
+    from dem.engine.contact import LAW_COLS, law_row
 
     table = np.random.default_rng(0).random((2, 3, 12))
     assert law_row(table, 1, 2) == tuple(table[1, 2, list(LAW_COLS)])

@@ -1,10 +1,10 @@
-"""Tests for dem.geometry (analytic primitives) and dem.stl."""
+"""Tests for dem.engine.geometry (analytic primitives) and dem.engine.stl."""
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
 from dem import geometry as g
-from dem.stl import parse_stl, read_stl, write_stl
+from dem.engine.stl import parse_stl, read_stl, write_stl
 
 SQ2 = np.sqrt(2.0)
 SQ3 = np.sqrt(3.0)

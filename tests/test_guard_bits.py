@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from dem import ContactLaw, Material, PrescribedMotion, Simulation, geometry, psd
-from dem.packing import lattice_positions
+from dem.engine.packing import lattice_positions
 
 
 def _digest(*arrays) -> str:
@@ -91,8 +91,8 @@ def test_engine_bits_are_pinned(model):
 
 
 def test_hopper_trial_bits_are_pinned(tmp_path):
-    from dem.card import load_card
-    from dem.hopper import run_hopper_trial
+    from dem.io.card import load_card
+    from dem.trials.hopper import run_hopper_trial
 
     r = run_hopper_trial(load_card(None), 0.05, "quick", seed=0, threads=2,
                          cache=str(tmp_path), max_s=1.0)

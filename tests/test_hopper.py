@@ -13,11 +13,11 @@ import sys
 import numpy as np
 import pytest
 
-from dem.card import load_card
+from dem.io.card import load_card
 from dem import geometry as geo
-from dem.hopper import (QUICK_RADIUS_FACTOR, HopperGeometry, add_rough_floor, check_outlet_z,
+from dem.trials.hopper import (QUICK_RADIUS_FACTOR, HopperGeometry, add_rough_floor, check_outlet_z,
                         flow_rate_fit, geometric_repose_angle, run_hopper_trial)
-from dem.simulation import Simulation
+from dem.engine.simulation import Simulation
 
 RESULT_KEYS = {"flowed", "opening_m", "discharged_mass_kg", "total_mass_kg", "mass_flow_rate_kg_s",
                "repose_angle_deg", "repose_angle_left_deg", "repose_angle_right_deg", "particles",
@@ -172,7 +172,7 @@ def test_without_rolling_resistance_no_pile_stands(cache):
     d = load_card(None).data
     d["contact"]["rolling_friction"] = 0.0
     d["wall"]["rolling_friction"] = 0.0
-    from dem.card import card_from_dict
+    from dem.io.card import card_from_dict
     card = card_from_dict(d)
     r = run_hopper_trial(card, PILE_OPENING_M, "quick", seed=0, threads=1, cache=cache)
     assert r.flowed

@@ -1,11 +1,11 @@
-"""Tests for dem.kinematics.PrescribedMotion."""
+"""Tests for dem.engine.kinematics.PrescribedMotion."""
 import json
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from dem.kinematics import PrescribedMotion, matrix_to_rotvec, rotvec_to_matrix
+from dem.engine.kinematics import PrescribedMotion, matrix_to_rotvec, rotvec_to_matrix
 
 
 def rot(rv):

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from dem import geometry as geo
-from dem.impact import run_impact
-from dem.materials import ContactLaw, Material
-from dem.simulation import Simulation
+from dem.trials.impact import run_impact
+from dem.engine.materials import ContactLaw, Material
+from dem.engine.simulation import Simulation
 
 R, RHO, KN = 0.01, 2500.0, 1e5
 MASS = RHO * 4.0 / 3.0 * math.pi * R**3

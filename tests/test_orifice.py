@@ -12,7 +12,7 @@ import sys
 import numpy as np
 import pytest
 
-from dem.orifice import floor_with_round_hole, floor_with_square_hole, run_orifice, settle_column
+from dem.trials.orifice import floor_with_round_hole, floor_with_square_hole, run_orifice, settle_column
 
 
 def _area_tris(t):

@@ -1,10 +1,10 @@
-"""The geometric repose-angle reference (dem.repose) against analytical shapes."""
+"""The geometric repose-angle reference (dem.trials.repose) against analytical shapes."""
 import math
 
 import numpy as np
 import pytest
 
-from dem.repose import (binned_repose_angle, geometric_repose_angle, robust_line,
+from dem.trials.repose import (binned_repose_angle, geometric_repose_angle, robust_line,
                         silhouette_profile)
 from test_hopper import synthetic_cone
 

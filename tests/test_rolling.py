@@ -20,8 +20,8 @@ import numpy as np
 import pytest
 
 from dem import geometry as geo
-from dem.materials import ContactLaw, Material
-from dem.simulation import Simulation
+from dem.engine.materials import ContactLaw, Material
+from dem.engine.simulation import Simulation
 
 R, RHO, KN, G = 0.01, 2500.0, 1e5, 9.81
 MASS = RHO * 4.0 / 3.0 * math.pi * R**3

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from calib import measure_image
-from calib.synthetic import Degradations, Scene, render_still
+from calib.vision.synthetic import Degradations, Scene, render_still
 
 
 @pytest.mark.parametrize("angle", [20, 25, 30, 35, 40, 45, 50])
@@ -105,7 +105,7 @@ def _outline_with_skirt(dip: bool):
 
 
 def test_flank_ends_at_the_first_dip_below_the_window():
-    from calib.flanks import _toe_u
+    from calib.vision.flanks import _toe_u
     uv = _outline_with_skirt(dip=True)
     toe = _toe_u(uv, "right", 100.0, level=10.0)
     assert 175 <= toe <= 185  # the triangle crosses v = 10 at u = 180; the skirt is beyond

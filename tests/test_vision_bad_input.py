@@ -6,7 +6,7 @@ import pytest
 
 from calib import MeasurementError, NoPileError, PileCutError, measure_image
 from calib.cli import main
-from calib.synthetic import Scene, render_still, write_video
+from calib.vision.synthetic import Scene, render_still, write_video
 
 
 def _run(argv, capsys):

@@ -1,4 +1,4 @@
-"""Perspective (keystone) correction from vanishing points (calib.perspective).
+"""Perspective (keystone) correction from vanishing points (calib.vision.perspective).
 
 The physical check uses a pinhole camera turned about its centre (``K R K^-1``,
 square pixels, principal point at the centre), the model the correction
@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from calib import measure_image
-from calib.floor import detect_floor
-from calib.perspective import rectify
-from calib.segment import to_gray
-from calib.synthetic import Degradations, Scene, camera_rotation_homography, render_still
+from calib.vision.floor import detect_floor
+from calib.vision.perspective import rectify
+from calib.vision.segment import to_gray
+from calib.vision.synthetic import Degradations, Scene, camera_rotation_homography, render_still
 
 
 @pytest.mark.parametrize("portrait,pitch,yaw,focal", [(False, 5.0, 4.0, 0.9), (True, -4.0, 5.0, 1.0)])
@@ -53,7 +53,7 @@ def test_rectified_frame_makes_rig_edges_vertical_and_horizontal():
     assert abs(np.degrees(np.arctan2(d[1], d[0]))) < 0.1
     # the uncorrected floor frame does not achieve this
     q0, q1 = M @ [0.05 * W, 0.1 * H, 1], M @ [0.05 * W, 0.75 * H, 1]
-    from calib.floor import FloorLine
+    from calib.vision.floor import FloorLine
     F = FloorLine(R.floor.a, R.floor.b)
     d0 = np.array(F.to_floor_frame(q0[0] / q0[2], q0[1] / q0[2])) - np.array(F.to_floor_frame(q1[0] / q1[2], q1[1] / q1[2]))
     assert abs(np.degrees(np.arctan2(d0[0], d0[1]))) > 1.0

@@ -11,7 +11,7 @@ import pytest
 
 from calib import ScaleNotFoundError, measure_image, measure_video
 from calib.cli import main
-from calib.synthetic import Degradations, Scene, render_still, write_video
+from calib.vision.synthetic import Degradations, Scene, render_still, write_video
 
 CASES = {  # name: (degradations, material)
     "clean": (Degradations(), "dark"),

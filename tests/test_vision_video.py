@@ -8,7 +8,7 @@ import pytest
 
 from calib import measure_video
 from calib.cli import main
-from calib.synthetic import Degradations, Scene, write_video
+from calib.vision.synthetic import Degradations, Scene, write_video
 
 
 @pytest.fixture(scope="module")

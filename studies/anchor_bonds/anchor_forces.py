@@ -27,10 +27,10 @@ import pandas as pd
 
 sys.path.insert(0, os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..")))
 
-from dem.anchor import quick_config, run_anchor  # noqa: E402
-from dem.bin_fill import load_bed  # noqa: E402
-from dem.card import load_card  # noqa: E402
-from dem.io import write_csv  # noqa: E402
+from dem.trials.anchor import quick_config, run_anchor  # noqa: E402
+from dem.trials.fill import load_bed  # noqa: E402
+from dem.io.card import load_card  # noqa: E402
+from dem.util.files import write_csv # noqa: E402
 
 FIGURES = ("peak_insertion_N", "mean_holding_N", "peak_holding_N", "holding_buildup_N_per_m",
            "peak_disengagement_N", "mean_perpendicular_drag_N")

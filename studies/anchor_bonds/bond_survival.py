@@ -36,9 +36,9 @@ import numpy as np
 
 sys.path.insert(0, os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..")))
 
-from dem.bin_fill import build_bed_simulation, load_bed, surface_height  # noqa: E402
-from dem.card import load_card  # noqa: E402
-from dem.contact import BOND_INTACT  # noqa: E402
+from dem.trials.fill import build_bed_simulation, load_bed, surface_height  # noqa: E402
+from dem.io.card import load_card  # noqa: E402
+from dem.engine.contact import BOND_INTACT  # noqa: E402
 
 DEPTH_BANDS_M = (0.0, 0.01, 0.02, 0.04, 0.07, 1.0)  # depth of the pair's midpoint below the surface
 

@@ -28,8 +28,8 @@ import pandas as pd
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", ".."))
 
-from dem.anchor import summarize  # noqa: E402
-from dem.io import write_text  # noqa: E402
+from dem.trials.anchor import summarize  # noqa: E402
+from dem.util.files import write_text # noqa: E402
 
 
 #: columns of ``forces.csv`` the features read
@@ -51,7 +51,7 @@ def insert_features(frame: pd.DataFrame, surface_z_m: float | None) -> dict:
 
 
 def drag_features(frame: pd.DataFrame, base: dict) -> dict:
-    """``base``: :func:`dem.anchor.summarize` of the same frame (mean, slope, perpendicular mean)."""
+    """``base``: :func:`dem.trials.anchor.summarize` of the same frame (mean, slope, perpendicular mean)."""
     drag = frame[frame.phase == "drag"]
     if len(drag) < 8:
         return {}

@@ -30,10 +30,10 @@ import pandas as pd
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.abspath(os.path.join(HERE, "..", "..")))
 
-from dem.anchor import quick_config, run_anchor  # noqa: E402
-from dem.bin_fill import FillSpec, run_fill  # noqa: E402
-from dem.card import load_card  # noqa: E402
-from dem.io import write_csv  # noqa: E402
+from dem.trials.anchor import quick_config, run_anchor  # noqa: E402
+from dem.trials.fill import FillSpec, run_fill  # noqa: E402
+from dem.io.card import load_card  # noqa: E402
+from dem.util.files import write_csv # noqa: E402
 
 SPEC = FillSpec(length_m=0.30, width_m=0.16, layers=[("coarse", 1875), ("coarse", 1875),
                                                      ("fine", 7500), ("fine", 7500)],

@@ -26,8 +26,8 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.abspath(os.path.join(HERE, "..", "..")))
 
-from dem.io import write_csv, write_text  # noqa: E402
-from dem.orifice import run_orifice, settle_column  # noqa: E402
+from dem.util.files import write_csv, write_text # noqa: E402
+from dem.trials.orifice import run_orifice, settle_column  # noqa: E402
 
 BOX = 0.07
 R_MIN, R_MAX = 0.0045, 0.0055

@@ -25,8 +25,8 @@ import cv2
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", ".."))
 
-from dem.card import card_from_dict, load_card  # noqa: E402
-from dem.hopper import run_hopper_trial  # noqa: E402
+from dem.io.card import card_from_dict, load_card  # noqa: E402
+from dem.trials.hopper import run_hopper_trial  # noqa: E402
 
 TRUE_VALUES = {"bond_tensile_N": 1.0e-3, "bond_shear_N": 1.0e-3, "friction": 0.6,
                "kn_N_per_m": 8.0e3, "ks_N_per_m": 6.0e3}

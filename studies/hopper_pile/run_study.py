@@ -29,8 +29,8 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.abspath(os.path.join(HERE, "..", "..")))
 sys.path.insert(0, os.path.abspath(os.path.join(HERE, "..")))
 
-from dem.card import card_from_dict, load_card  # noqa: E402
-from dem.hopper import run_hopper_trial  # noqa: E402
+from dem.io.card import card_from_dict, load_card  # noqa: E402
+from dem.trials.hopper import run_hopper_trial  # noqa: E402
 import results_csv  # noqa: E402
 
 BASE_CARD = os.path.abspath(os.path.join(HERE, "..", "..", "dem", "cards", "seed_table1.json"))

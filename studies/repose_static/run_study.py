@@ -51,13 +51,13 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.abspath(os.path.join(HERE, "..", "..")))
 sys.path.insert(0, os.path.abspath(os.path.join(HERE, "..")))
 
-from dem import geometry as geo  # noqa: E402
-from dem.card import load_card  # noqa: E402
-from dem.repose import binned_repose_angle  # noqa: E402
-from dem.io import load_checkpoint  # noqa: E402
-from dem.kinematics import PrescribedMotion  # noqa: E402
-from dem.materials import ContactLaw, Material  # noqa: E402
-from dem.simulation import Simulation  # noqa: E402
+from dem import geometry as geo # noqa: E402
+from dem.io.card import load_card  # noqa: E402
+from dem.trials.repose import binned_repose_angle  # noqa: E402
+from dem.io.checkpoint import load_checkpoint # noqa: E402
+from dem.engine.kinematics import PrescribedMotion  # noqa: E402
+from dem.engine.materials import ContactLaw, Material  # noqa: E402
+from dem.engine.simulation import Simulation  # noqa: E402
 import results_csv  # noqa: E402
 
 RESULTS = os.path.join(HERE, "results.csv")

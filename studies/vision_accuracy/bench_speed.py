@@ -13,8 +13,8 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", ".."))
 
-from calib import measure_video  # noqa: E402
-from calib.synthetic import Degradations, Scene, write_video  # noqa: E402
+from calib import measure_video # noqa: E402
+from calib.vision.synthetic import Degradations, Scene, write_video  # noqa: E402
 
 
 def main():

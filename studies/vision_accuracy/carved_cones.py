@@ -26,9 +26,9 @@ import pandas as pd
 
 import calib
 from dem import ContactLaw, Material, Simulation, geometry, psd
-from dem.packing import lattice_positions
-from dem.render import Camera, render_frame
-from dem.repose import geometric_repose_angle
+from dem.engine.packing import lattice_positions
+from dem.render.render import Camera, render_frame
+from dem.trials.repose import geometric_repose_angle
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 HALF_M = 0.07  # bed half width (m)

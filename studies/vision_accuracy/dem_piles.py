@@ -24,10 +24,10 @@ import pandas as pd
 
 import calib
 from dem import ContactLaw, Material, Simulation, geometry
-from dem.repose import binned_repose_angle, geometric_repose_angle
-from dem.packing import lattice_positions
-from dem.psd import UniformRadius
-from dem.render import Camera, render_frame
+from dem.trials.repose import binned_repose_angle, geometric_repose_angle
+from dem.engine.packing import lattice_positions
+from dem.engine.psd import UniformRadius
+from dem.render.render import Camera, render_frame
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 

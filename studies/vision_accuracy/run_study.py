@@ -24,9 +24,9 @@ import pandas as pd
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, "..", ".."))
 
-from calib import MeasurementError, ScaleNotFoundError, measure_image  # noqa: E402
-from calib.measure import atomic_write_bytes  # noqa: E402
-from calib.synthetic import Degradations, Scene, render_still  # noqa: E402
+from calib import MeasurementError, ScaleNotFoundError, measure_image # noqa: E402
+from calib.vision.measure import atomic_write_bytes  # noqa: E402
+from calib.vision.synthetic import Degradations, Scene, render_still  # noqa: E402
 
 PINHOLE = dict(perspective=0.0, camera_pitch_deg=4.0, camera_yaw_deg=3.0, focal_frac=1.0)
 CONDITIONS = {  # name: Degradations, or (Degradations, rig in view)
@@ -56,7 +56,7 @@ def flow_study():
     """Onset/end frame errors on small synthetic videos (fps x codec x degradation)."""
     import tempfile
     from calib import measure_video
-    from calib.synthetic import write_video
+    from calib.vision.synthetic import write_video
     rows = []
     d = tempfile.mkdtemp()
     i = 0

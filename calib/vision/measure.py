@@ -1,0 +1,327 @@
+"""Hopper-test measurement pipeline: angle of repose, pile size, flow timing.
+
+Public entry points
+-------------------
+* :func:`measure_image` - any BGR/RGB/grey ``uint8`` array (a still, or a
+  frame rendered by the future DEM renderer: this is the hook for the
+  vision-vs-geometry check, pending until the renderer exists);
+* :func:`measure_video` - a video file (MP4/AVI/anything OpenCV decodes);
+* :func:`write_audit` - the annotated audit image.
+
+Pipeline (details in each module and in ``studies/vision_accuracy/README.md``):
+floor line (:mod:`calib.floor`) -> background model + relative-contrast
+segmentation (:mod:`calib.segment`) -> perspective correction from vertical
+and horizontal reference edges (:mod:`calib.perspective`) -> upper contour in
+the corrected floor frame and robust flank fits (:mod:`calib.flanks`) -> scale
+(:mod:`calib.vision.scale`: user, ArUco marker or the hopper's top rim); for
+videos, flow events and discharge curve (:mod:`calib.flow`) and the final
+angle on the temporal mean of all frames after the flow stopped, with the
+scatter of individual post-flow frames added to the uncertainty.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from dem.util.files import atomic_open
+
+from calib.errors import FlowNotStoppedError, InputError, MeasurementError, NoFlowError
+from calib.vision.flanks import PileGeometry, fit_flanks
+from calib.vision.floor import detect_floor
+from calib.vision.flow import FlowTracker
+from calib.vision.perspective import Rectification, rectify
+from calib.vision.scale import check_scale_args, hopper_rim_width_px, resolve_scale
+from calib.vision.segment import contrast, illumination_model, segment_pile, to_gray
+from calib.vision.video_io import as_bgr, iter_frames, open_video, read_image
+
+__all__ = ["MeasurementResult", "measure_image", "measure_video", "measure_file", "write_audit", "atomic_write_bytes"]
+
+
+@dataclass
+class MeasurementResult:
+    repose_angle_left_deg: float
+    repose_angle_right_deg: float
+    repose_angle_deg: float
+    repose_angle_uncertainty_deg: float
+    pile_height_px: float
+    pile_base_width_px: float
+    pile_height_m: float | None
+    pile_base_width_m: float | None
+    px_per_m: float | None
+    scale_source: str | None
+    frames_used: list
+    flowed: bool | None
+    flow_onset_s: float | None
+    flow_end_s: float | None
+    discharge_duration_s: float | None
+    discharge_curve: dict | None
+    fps: float | None
+    frame_count: int
+    floor_tilt_deg: float
+    material_polarity: str
+    source: str | None = None
+    perspective: str | None = None  # perspective correction applied ("vertical+horizontal", ...) or why not
+    perspective_correction_deg: float = 0.0  # mean angle change made by the perspective correction
+    # internals for the audit image (not serialised)
+    _audit: dict = field(default=None, repr=False, compare=False)
+
+    def to_dict(self) -> dict:
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if not f.name.startswith("_")}
+        _check_finite(d)
+        return d
+
+    def to_json(self, indent=2) -> str:
+        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
+
+
+def _check_finite(obj, key="result"):
+    if isinstance(obj, float) and not math.isfinite(obj):
+        raise MeasurementError(f"measurement produced a non-finite value for {key}")
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            _check_finite(v, k)
+    if isinstance(obj, (list, tuple)):
+        for v in obj:
+            _check_finite(v, key)
+
+
+def atomic_write_bytes(path: str, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically (temporary file beside it, then rename)."""
+    with atomic_open(path, "wb") as fh:
+        fh.write(data)
+
+
+def _geometry(gray, background, floor, polarity=None, lo=0.2, hi=0.7, rect=None, rect_img=None, perspective=True):
+    """Segment and fit.  ``rect``: a :class:`calib.vision.perspective.Rectification` to
+    reuse; else one is estimated on ``rect_img`` (default ``gray``) when
+    ``perspective`` is true."""
+    d = contrast(gray, background)
+    mask, pol, thr = segment_pile(d, floor, polarity)
+    if rect is None:
+        if perspective:
+            rect = rectify(gray if rect_img is None else rect_img, floor, mask)
+        else:
+            rect = Rectification(floor, "off", 0, 0, 0.0, [], [])
+    geo = fit_flanks(mask, rect.floor, lo, hi, edge_img=(pol * d).astype(np.float32))
+    return geo, mask, pol, thr, rect, d
+
+
+def _uncorrected_deg(geo: PileGeometry, rect, floor) -> float:
+    """Mean flank angle of the fitted lines measured in the plain (tilt-only) floor frame."""
+    if not rect.applied:
+        return 0.5 * (geo.left.angle_deg + geo.right.angle_deg)
+    out = []
+    for F in (geo.left, geo.right):
+        (cu, cv), (du, dv) = F.point, F.direction
+        ts = (np.array(geo.window) * geo.height_px - cv) / dv
+        x, y = rect.floor.from_floor_frame(cu + ts * du, cv + ts * dv)
+        u, v = floor.to_floor_frame(x, y)
+        out.append(math.degrees(math.atan2(abs(v[1] - v[0]), abs(u[1] - u[0]))))
+    return 0.5 * (out[0] + out[1])
+
+
+def _result(geo: PileGeometry, floor, pol, scale, source, extra_unc=0.0, rect=None, **kw):
+    L, R = geo.left.angle_deg, geo.right.angle_deg
+    unc = math.hypot(0.5 * math.hypot(geo.left_unc_deg, geo.right_unc_deg), extra_unc)
+    px_per_m, src = scale
+    m = (lambda x: round(x / px_per_m, 6)) if px_per_m else (lambda x: None)
+    return MeasurementResult(
+        repose_angle_left_deg=round(L, 3),
+        repose_angle_right_deg=round(R, 3),
+        repose_angle_deg=round(0.5 * (L + R), 3),
+        repose_angle_uncertainty_deg=round(unc, 3),
+        pile_height_px=round(geo.height_px, 2),
+        pile_base_width_px=round(geo.base_width_px, 2),
+        pile_height_m=m(geo.height_px),
+        pile_base_width_m=m(geo.base_width_px),
+        px_per_m=None if px_per_m is None else round(px_per_m, 4),
+        scale_source=src,
+        floor_tilt_deg=round(floor.tilt_deg, 3),
+        material_polarity="light" if pol > 0 else "dark",
+        source=source,
+        perspective=None if rect is None else rect.status,
+        perspective_correction_deg=0.0 if rect is None else round(0.5 * (L + R) - _uncorrected_deg(geo, rect, floor), 3),
+        **kw,
+    )
+
+
+def measure_image(img, px_per_m=None, marker_size_m=None, aruco_dict="DICT_4X4_50",
+                  require_scale=False, window=(0.2, 0.7), source=None, perspective=True,
+                  object_width_m=None) -> MeasurementResult:
+    """Measure the settled pile in one image (``uint8`` grey/BGR/RGB array).
+
+    ``perspective``: correct the camera's keystone from the frame's vertical and
+    horizontal reference edges (:mod:`calib.perspective`) when there are any.
+    ``object_width_m``: outer width of the hopper's top rim, for the scale
+    (:func:`calib.vision.scale.hopper_rim_width_px`)."""
+    check_scale_args(px_per_m, marker_size_m, object_width_m)
+    bgr = as_bgr(img)
+    gray = to_gray(bgr)
+    floor = detect_floor(gray)
+    bg = illumination_model(gray, floor)
+    geo, mask, pol, _, rect, d = _geometry(gray, bg, floor, None, *window, perspective=perspective)
+    scale = resolve_scale(gray, px_per_m, marker_size_m, aruco_dict, require_scale, object_width_m,
+                          lambda: hopper_rim_width_px(d, rect.floor, geo.apex_u, geo.height_px))
+    r = _result(geo, floor, pol, scale, source, rect=rect, frames_used=[0, 0], flowed=None, flow_onset_s=None,
+                flow_end_s=None, discharge_duration_s=None, discharge_curve=None, fps=None, frame_count=1)
+    r._audit = dict(image=bgr, mask=mask, floor=rect.floor, geo=geo, rect=rect)
+    return r
+
+
+def measure_video(path, px_per_m=None, marker_size_m=None, aruco_dict="DICT_4X4_50",
+                  require_scale=False, fps=None, window=(0.2, 0.7), n_bg=5, perspective=True,
+                  object_width_m=None) -> MeasurementResult:
+    """Measure a hopper-test video file.  The perspective correction and the
+    hopper rim (``object_width_m``) are measured on the final settled image
+    (empty hopper, no stream), the pile excluded."""
+    check_scale_args(px_per_m, marker_size_m, object_width_m)
+    cap, fps, _ = open_video(path, fps)
+    try:
+        tracker = None
+        bg_full = []
+        acc = None
+        n_acc = 0
+        first_acc = 0
+        keep, keep_stride = [], 1
+        last_bgr = None
+        k = -1
+        for k, fr in enumerate(iter_frames(cap)):
+            gray = cv2.cvtColor(fr, cv2.COLOR_BGR2GRAY) if fr.ndim == 3 else fr
+            if tracker is None:
+                tracker = FlowTracker(gray.shape, n_bg=n_bg)
+            if k < n_bg:
+                bg_full.append(gray)
+            changed = tracker.push(gray)
+            if changed:
+                acc = None
+                keep, keep_stride = [], 1
+            else:
+                if acc is None:
+                    acc = np.zeros(gray.shape, np.float32)
+                    n_acc = 0
+                    first_acc = k
+                cv2.accumulate(gray, acc)
+                n_acc += 1
+                if (k - first_acc) % keep_stride == 0:
+                    keep.append(gray)
+                    if len(keep) > 6:
+                        keep = keep[::2]
+                        keep_stride *= 2
+            last_bgr = fr
+    finally:
+        cap.release()
+    n = k + 1
+    if n == 0:
+        raise InputError(f"video has zero frames: {path}")
+    if n < n_bg + 3:
+        raise InputError(f"video too short: {n} frames (need at least {n_bg + 3}): {path}")
+    onset, end = tracker.events()
+    if onset is None:
+        raise NoFlowError(f"nothing flows: no frame departs from the initial background: {path}")
+    if acc is None or end >= n - 1:
+        raise FlowNotStoppedError(f"flow has not stopped by the last frame ({n - 1}): no settled pile: {path}")
+    first_acc = max(first_acc, end + 1)
+    bgf = np.median(np.stack(bg_full), 0).astype(np.float32)
+    final = acc / max(n_acc, 1)
+    floor = detect_floor(bgf)
+    geo, mask, pol, _, rect, _ = _geometry(final, bgf, floor, None, *window, perspective=perspective)
+    # frame-to-frame scatter of the mean angle over individual settled frames
+    per = []
+    for g in keep:
+        try:
+            gg = _geometry(g, bgf, floor, pol, *window, rect=rect)[0]
+            per.append(0.5 * (gg.left.angle_deg + gg.right.angle_deg))
+        except MeasurementError:
+            pass
+    scatter = float(np.std(per)) if len(per) >= 2 else 0.0
+    def rim_px():  # the hopper is part of the temporal background: contrast against the still model
+        return hopper_rim_width_px(contrast(final, illumination_model(final, floor)), rect.floor,
+                                   geo.apex_u, geo.height_px)
+
+    scale = resolve_scale(final.astype(np.uint8), px_per_m, marker_size_m, aruco_dict, require_scale,
+                          object_width_m, rim_px)
+    t, rel = tracker.discharge_curve(mask, fps)
+    r = _result(geo, floor, pol, scale, os.fspath(path), extra_unc=scatter, rect=rect,
+                frames_used=[int(first_acc), int(n - 1)], flowed=True,
+                flow_onset_s=round(onset / fps, 6), flow_end_s=round(end / fps, 6),
+                discharge_duration_s=round((end - onset + 1) / fps, 6),
+                discharge_curve={"t_s": t, "relative": rel}, fps=round(fps, 6), frame_count=int(n))
+    r._audit = dict(image=last_bgr, mask=mask, floor=rect.floor, geo=geo, rect=rect)
+    return r
+
+
+def measure_file(path, kind="video", **kw) -> MeasurementResult:
+    if kind == "image":
+        img = read_image(path)
+        return measure_image(img, source=os.fspath(path), **{k: v for k, v in kw.items() if k not in ("fps",)})
+    return measure_video(path, **kw)
+
+
+# ----------------------------------------------------------------------------
+# audit image
+# ----------------------------------------------------------------------------
+
+
+def render_audit(result: MeasurementResult) -> np.ndarray:
+    a = result._audit
+    if a is None:
+        raise MeasurementError("result carries no audit data")
+    img = a["image"].copy()
+    mask, floor, geo = a["mask"], a["floor"], a["geo"]
+    H, W = img.shape[:2]
+    over = img.copy()
+    over[mask > 0] = (0.5 * over[mask > 0] + np.array([0, 110, 0])).astype(np.uint8)
+    img = over
+    lw = max(1, round(max(H, W) / 600))
+    fs = max(0.4, max(H, W) / 1800)
+    x0, x1 = 0, W - 1
+    cv2.line(img, (x0, int(round(floor.y_at(x0)))), (x1, int(round(floor.y_at(x1)))), (255, 0, 0), lw, cv2.LINE_AA)
+    rect = a.get("rect")
+    if rect is not None and rect.applied:
+        for x0_, y0_, x1_, y1_ in rect.vertical_edges + rect.horizontal_edges:
+            cv2.line(img, (int(round(x0_)), int(round(y0_))), (int(round(x1_)), int(round(y1_))), (255, 0, 255), lw, cv2.LINE_AA)
+    uv, xy = geo.contour_uv, geo.contour_xy
+    lo, hi = geo.window
+    v = uv[:, 1]
+    tip = v > hi * geo.height_px
+    toe = (v < lo * geo.height_px) & (v > 1.5)
+    for sel, col in ((tip, (0, 0, 255)), (toe, (0, 165, 255))):
+        for x, y in xy[sel].astype(int):
+            cv2.circle(img, (int(x), int(y)), lw, col, -1)
+    for F, name in ((geo.left, "L"), (geo.right, "R")):
+        (cu, cv), (du, dv) = F.point, F.direction
+        ts = np.array([(lo * geo.height_px - 0.4 * geo.height_px - cv) / dv, (hi * geo.height_px + 0.2 * geo.height_px - cv) / dv])
+        xs, ys = floor.from_floor_frame(cu + ts * du, cv + ts * dv)
+        cv2.line(img, (int(xs[0]), int(ys[0])), (int(xs[1]), int(ys[1])), (0, 255, 255), lw, cv2.LINE_AA)
+        xm, ym = floor.from_floor_frame(cu, cv)
+        cv2.putText(img, f"{name} {F.angle_deg:.2f} deg", (int(xm) + (-int(170 * fs * 1.5) if name == "L" else 10), int(ym)),
+                    cv2.FONT_HERSHEY_SIMPLEX, fs, (0, 255, 255), lw, cv2.LINE_AA)
+    for frac in (lo, hi):
+        xs, ys = floor.from_floor_frame(np.array([geo.apex_u - geo.base_width_px * 0.7, geo.apex_u + geo.base_width_px * 0.7]),
+                                        np.array([frac, frac]) * geo.height_px)
+        cv2.line(img, (int(xs[0]), int(ys[0])), (int(xs[1]), int(ys[1])), (200, 200, 200), 1, cv2.LINE_AA)
+    txt = f"repose {result.repose_angle_deg:.2f} +- {result.repose_angle_uncertainty_deg:.2f} deg  tilt {floor.tilt_deg:.2f} deg"
+    cv2.putText(img, txt, (10, int(30 * fs * 1.5)), cv2.FONT_HERSHEY_SIMPLEX, fs, (255, 255, 255), lw + 1, cv2.LINE_AA)
+    cv2.putText(img, "green: segmentation  blue: floor  magenta: perspective reference edges  yellow: flank fits  red: excluded tip  orange: excluded toe",
+                (10, H - 10), cv2.FONT_HERSHEY_SIMPLEX, fs * 0.7, (255, 255, 255), lw, cv2.LINE_AA)
+    return img
+
+
+def write_audit(result: MeasurementResult, out_dir: str, stem: str = "measure") -> dict:
+    """Write ``<stem>_audit.png`` and ``<stem>.json`` atomically into out_dir."""
+    os.makedirs(out_dir, exist_ok=True)
+    img = render_audit(result)
+    ok, buf = cv2.imencode(".png", img, [cv2.IMWRITE_PNG_COMPRESSION, 3])
+    if not ok:
+        raise MeasurementError("could not encode the audit image")
+    p_img = os.path.join(out_dir, f"{stem}_audit.png")
+    p_json = os.path.join(out_dir, f"{stem}.json")
+    atomic_write_bytes(p_img, buf.tobytes())
+    atomic_write_bytes(p_json, (result.to_json() + "\n").encode())
+    return {"audit_png": p_img, "json": p_json}

@@ -1,0 +1,220 @@
+"""Registry of the optional ``dem`` sub-commands (each lives in its own module)."""
+from __future__ import annotations
+
+import json
+
+
+def _add_bench(sub):
+    p = sub.add_parser("bench", help="throughput benchmarks")
+    p.add_argument("case", choices=["bed"], help="bed: the settled bed of shared/reference/liggghts/in.bed")
+    p.add_argument("--particles", type=int, default=20000)
+    p.add_argument("--steps", type=int, default=10000)
+    p.add_argument("--settle-steps", type=int, default=30000)
+    p.add_argument("--threads", type=int, default=None)
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--rolling-model", choices=["constant", "spring"], default="constant",
+                   help="particle-particle rolling resistance: constant = LIGGGHTS cdt as in in.bed "
+                        "(default, like for like); spring = our default model (epsd2 type)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_bench)
+
+
+def _cmd_bench(args) -> int:
+    from dem.trials.bench import run_bed_benchmark
+    if args.particles < 1:
+        raise ValueError(f"--particles must be >= 1, got {args.particles}")
+    if args.steps < 1:
+        raise ValueError(f"--steps must be >= 1, got {args.steps}")
+    res = run_bed_benchmark(args.particles, args.steps, args.settle_steps, args.seed, args.threads,
+                            progress=not args.json, rolling_model=args.rolling_model)
+    if args.json:
+        print(json.dumps(res, indent=2))
+    else:
+        for k, v in res.items():
+            print(f"{k:36s} {v}")
+    return 0
+
+
+def _add_pile(sub):
+    p = sub.add_parser("pile", help="demonstration: pour spheres onto a floor and let them settle")
+    p.add_argument("--particles", type=int, default=1500)
+    p.add_argument("--duration", type=float, default=0.6, help="simulated time (s)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True, help="output folder")
+    p.set_defaults(func=_cmd_pile)
+
+
+def _cmd_pile(args) -> int:
+    from dem.trials.pile import run_pile
+    res = run_pile(args.particles, args.duration, args.out, args.seed)
+    print(json.dumps(res, indent=2))
+    return 0
+
+
+def _add_hopper(sub):
+    p = sub.add_parser("hopper", help="hopper trial (the seed's calibration test): flow or not, "
+                                      "mass-flow rate, pile repose angle")
+    p.add_argument("--card", default=None, help="material card JSON (default: seed Table 1)")
+    p.add_argument("--opening", type=float, default=0.032, help="square outlet side (m), in (0, 0.08)")
+    p.add_argument("--scale", default="paper", help="paper | quick")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=None)
+    p.add_argument("--dt-fraction", type=float, default=0.5,
+                   help="time step as a fraction of the stability limit, in (0, 1]")
+    p.add_argument("--local-damping", type=float, default=0.0, help="in [0, 1) (PFC-style)")
+    p.add_argument("--floor", default="flat",
+                   help="flat (a plane, the card's wall law) | rough (a layer of glued grains, "
+                        "the card's particle law)")
+    p.add_argument("--outlet-height", type=float, default=None,
+                   help="outlet height above the floor (m), in (0, 1]; default the seed's 0.16")
+    p.add_argument("--no-cache", action="store_true", help="always refill the hopper")
+    p.add_argument("--video", action="store_true", help="side-view film (needs dem.render.render)")
+    p.add_argument("--progress", action="store_true")
+    p.add_argument("--out", required=True, help="output folder")
+    p.set_defaults(func=_cmd_hopper)
+
+
+def _cmd_hopper(args) -> int:
+    import math
+    from dem.io.card import load_card
+    from dem.trials.hopper import FLOORS, OUTLET_Z_M, SCALES, check_opening, check_outlet_z, run_hopper_trial
+    check_opening(args.opening)
+    if args.floor not in FLOORS:
+        raise ValueError(f"--floor must be one of {list(FLOORS)}, got {args.floor!r}")
+    outlet_z = OUTLET_Z_M if args.outlet_height is None else check_outlet_z(args.outlet_height, "--outlet-height")
+    if args.scale not in SCALES:
+        raise ValueError(f"--scale must be one of {list(SCALES)}, got {args.scale!r}")
+    if not (0.0 < args.dt_fraction <= 1.0):
+        raise ValueError(f"--dt-fraction must be in (0, 1], got {args.dt_fraction}")
+    if not (0.0 <= args.local_damping < 1.0):
+        raise ValueError(f"--local-damping must be in [0, 1), got {args.local_damping}")
+    card = load_card(args.card)
+    res = run_hopper_trial(card, args.opening, args.scale, args.seed, out=args.out,
+                           video=args.video, progress=args.progress, threads=args.threads,
+                           dt_fraction=args.dt_fraction, use_cache=not args.no_cache,
+                           local_damping=args.local_damping, floor=args.floor,
+                           outlet_z_m=outlet_z)
+    d = res.to_dict()
+    d.pop("thresholds", None)
+    print(json.dumps({k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                      for k, v in d.items()}, indent=2))
+    return 0
+
+
+def _add_orifice(sub):
+    p = sub.add_parser("orifice", help="flat-bottomed container discharge (Beverloo check)")
+    p.add_argument("--diameter", type=float, required=True, help="orifice diameter or side (m)")
+    p.add_argument("--shape", default="square", help="square | round")
+    p.add_argument("--fill-height", type=float, default=None, help="fill level (m); default 2.5 D")
+    p.add_argument("--box-half", type=float, default=None,
+                   help="container half side (m); default max(1.3 D, 5 r_max)")
+    p.add_argument("--r-min", type=float, default=0.0045, help="smallest radius (m)")
+    p.add_argument("--r-max", type=float, default=0.0055, help="largest radius (m)")
+    p.add_argument("--friction", type=float, default=0.5)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=None)
+    p.add_argument("--max-time", type=float, default=4.0, help="simulated discharge time (s)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.set_defaults(func=_cmd_orifice)
+
+
+def _cmd_orifice(args) -> int:
+    from dem.trials.orifice import run_orifice
+    if not args.max_time > 0:
+        raise ValueError(f"--max-time must be > 0 s, got {args.max_time}")
+    res = run_orifice(args.diameter, args.shape, args.fill_height, args.box_half, args.r_min,
+                      args.r_max, friction=args.friction, seed=args.seed, threads=args.threads,
+                      max_s=args.max_time, out=args.out)
+    print(json.dumps(res, indent=2))
+    return 0
+
+
+def _add_fill(sub):
+    p = sub.add_parser("fill", help="layered bin fill (the seed's four layers); resumable")
+    p.add_argument("--card", default=None, help="material card JSON (default: the seed's Table 1)")
+    p.add_argument("--scale", default="quick", help="paper (50 x 25 x 10 cm, 100,000 particles) or quick (16 x 8 cm section, 5,000)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=None)
+    p.add_argument("--out", required=True, help="bed file (.npz); OUT.fill.ckpt holds the per-layer checkpoint")
+    p.set_defaults(func=_cmd_fill)
+
+
+def _cmd_fill(args) -> int:
+    from dem.trials.fill import run_fill, spec_for_scale
+    from dem.io.card import load_card
+    spec = spec_for_scale(args.scale)
+    if args.threads is not None and args.threads < 1:
+        raise ValueError(f"--threads must be >= 1, got {args.threads}")
+    if not args.out.endswith(".npz"):
+        raise ValueError(f"--out must be a .npz file name, got {args.out!r}")
+    res = run_fill(args.out, card=load_card(args.card), spec=spec, seed=args.seed, threads=args.threads)
+    print(json.dumps({k: v for k, v in res.items() if k != "layers"}, indent=2))
+    return 0
+
+
+def _add_anchor(sub):
+    p = sub.add_parser("anchor", help="anchor run: insert, drag, retract a tool through a filled bed")
+    p.add_argument("--card", default=None, help="material card JSON (contact properties; particle set must match the bed)")
+    p.add_argument("--bed", default=None, help="bed from dem fill (default: fill one at --scale into OUT/bed.npz)")
+    p.add_argument("--scale", default="quick", help="paper or quick (motion and, without --bed, the fill)")
+    p.add_argument("--orientation", type=float, default=0.0, help="tool rotation about +y (deg, in [-45, 45]); + tilts the top towards the drag")
+    p.add_argument("--tool", default="three_rod", help="tool spec JSON, built-in name (three_rod, single_rod, plate) or STL file")
+    p.add_argument("--insert-speed", type=float, default=None, help="m/s")
+    p.add_argument("--drag-speed", type=float, default=None, help="m/s")
+    p.add_argument("--retract-speed", type=float, default=None, help="m/s")
+    p.add_argument("--zone-margin", type=float, default=None,
+                   help="EXPERIMENTAL: simulate only the particles within this horizontal "
+                        "distance (m) of the tool's path, behind a shell of fixed ones (default: "
+                        "the whole bed). With the seed card the forces are still +84 %% (mean "
+                        "holding) at one insertion depth: check it on your material "
+                        "(studies/anchor_zone) before trusting it")
+    p.add_argument("--checkpoint-every", type=float, default=None,
+                   help="simulated seconds between checkpoints OUT/anchor.ckpt (default 0.05; 0 = "
+                        "none); rerunning the command resumes")
+    p.add_argument("--threads", type=int, default=None)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--video", action="store_true", help="write OUT/anchor.mp4 (needs dem.render.render)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.set_defaults(func=_cmd_anchor)
+
+
+def _cmd_anchor(args) -> int:
+    import os
+    from dem.trials.anchor import paper_config, quick_config, run_anchor
+    from dem.trials.fill import run_fill, spec_for_scale
+    from dem.io.card import load_card
+    from dem.io.tool_spec import load_tool_spec
+    if args.scale not in ("paper", "quick"):
+        raise ValueError(f"--scale must be one of ['paper', 'quick'], got {args.scale!r}")
+    if args.threads is not None and args.threads < 1:
+        raise ValueError(f"--threads must be >= 1, got {args.threads}")
+    card = load_card(args.card)
+    tool = load_tool_spec(args.tool)
+    kw = {}
+    for name, key in (("insert_speed", "insert_speed_m_s"), ("drag_speed", "drag_speed_m_s"),
+                      ("retract_speed", "retract_speed_m_s"), ("zone_margin", "zone_margin_m"),
+                      ("checkpoint_every", "checkpoint_every_s")):
+        v = getattr(args, name)
+        if v is not None:
+            kw[key] = v
+    cfg = (paper_config if args.scale == "paper" else quick_config)(orientation_deg=args.orientation, **kw)
+    cfg.validate()
+    if args.video:
+        import importlib.util
+        if importlib.util.find_spec("dem.render.render") is None:  # fail before any work
+            raise ValueError("--video needs dem.render.render (render_frame, VideoRecorder), which is "
+                             "not available in this checkout yet; run without --video")
+    bed = args.bed
+    if bed is None:
+        bed = os.path.join(args.out, "bed.npz")
+        run_fill(bed, card=card, spec=spec_for_scale(args.scale), seed=args.seed, threads=args.threads)
+    res = run_anchor(args.out, bed, card=card, tool=tool, cfg=cfg, threads=args.threads,
+                     video=args.video)
+    print(json.dumps({k: v for k, v in res.items() if k != "config"}, indent=2))
+    return 0
+
+
+def register_all(registry: list) -> None:
+    if registry:
+        return
+    registry.extend([_add_bench, _add_pile, _add_hopper, _add_orifice, _add_fill, _add_anchor])

@@ -1,0 +1,1 @@
+"""Utilities under the engine: errors and input checks, CPU threads, atomic file writes."""

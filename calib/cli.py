@@ -1,6 +1,6 @@
-"""``calib`` command line.  Subcommands are registered in ``SUBCOMMANDS``:
-each is a pair (add_arguments(parser), run(args) -> int).  Later issues add
-``fit`` and ``report`` the same way.
+"""``calib`` command line.  Subcommands are registered in ``SUBCOMMANDS``: each is
+(help, add_arguments(parser), run(args) -> int); ``run`` turns the parsed flags into the
+config object of the library function it calls.
 
 Errors the pipeline diagnoses (:class:`calib.errors.MeasurementError`) are
 printed as one line on stderr and give exit code 2 (as do argparse usage
@@ -69,33 +69,71 @@ def _run_measure(a: argparse.Namespace) -> int:
 
 
 def _add_fit(p):
-    from calib.fit.study import add_fit_arguments
-    add_fit_arguments(p)
+    p.add_argument("--video", metavar="FILE", help="hopper-test video: the targets are measured on it")
+    p.add_argument("--target", action="append", default=[], metavar="NAME=V[+-TOL]",
+                   help="a target given directly (repose_deg, discharge_s, opening_m, no_flow_opening_m); repeatable")
+    p.add_argument("--targets", metavar="JSON", help="targets from a JSON file")
+    p.add_argument("--opening", type=float, default=0.032, metavar="M", help="outlet at which it flowed (m, default 0.032)")
+    p.add_argument("--no-flow-opening", type=float, default=None, metavar="M",
+                   help="outlet at which it did not flow (m; the seed: 0.013)")
+    p.add_argument("--tolerance", type=float, default=1.0, metavar="DEG",
+                   help="base tolerance on the repose angle (deg, default 1); the video's uncertainty adds to it")
+    p.add_argument("--card-in", metavar="F", help="input card (sizes, density, fixed values); default: "
+                   "<video stem>_card_in.json beside the video if present, else the seed card")
+    p.add_argument("--card-out", metavar="F", help="write the fitted card here")
+    _common(p)
+    p.add_argument("--study", metavar="NAME", default=None, help="study name (default: derived from the targets)")
+    p.add_argument("--scale", choices=["paper", "quick"], default="paper")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--repeats", type=int, default=3, help="seeds (fills) averaged for promising trials (default 3)")
+    p.add_argument("--flow-votes", type=int, default=5, metavar="N",
+                   help="fills that vote on 'flows' when the first one jams (odd, default 5)")
+    p.add_argument("--sampler", choices=["tpe", "cmaes", "random"], default="tpe")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=LO:HI[:log]",
+                   help="override a range, or NAME=fixed to keep the card value; repeatable")
+    p.add_argument("--rolling", action="store_true", help="also search the rolling resistance")
+    p.add_argument("--enqueue", action="append", default=[], metavar="CARD",
+                   help="try this card's contact values first (e.g. a previous calibration); repeatable")
 
 
-def _run_fit(a):
-    from calib.fit.study import run_fit
-    return run_fit(a)
+def _common(p):
+    p.add_argument("--storage", metavar="URL", default=None,
+                   help="optuna RDB URL (default sqlite:///calibration.db); postgresql://... to share")
+    p.add_argument("--trials", type=int, default=None, help="finished trials the study should hold (default 40)")
+    p.add_argument("--timeout", type=float, default=None, metavar="S",
+                   help="stop starting trials after S seconds (default 2700 paper, 540 quick)")
+    p.add_argument("--heartbeat", type=int, default=30, metavar="S", help="trial heartbeat interval (s)")
+    p.add_argument("--grace", type=int, default=None, metavar="S", help="heartbeat grace period (s, default 2x heartbeat)")
+    p.add_argument("--quiet", action="store_true")
 
 
 def _add_worker(p):
-    from calib.fit.study import add_worker_arguments
-    add_worker_arguments(p)
+    _common(p)
+    p.add_argument("--study", metavar="NAME", default=None, help="study to join (default: the only one)")
+    p.add_argument("--seed", type=int, default=None, help="sampler seed (default: from the process id)")
+
+
+def _run_fit(a):
+    from calib.fit.config import FitConfig
+    from calib.fit.study import run_fit
+    return run_fit(FitConfig.from_namespace(a))
 
 
 def _run_worker(a):
+    from calib.fit.config import WorkerConfig
     from calib.fit.study import run_worker
-    return run_worker(a)
+    return run_worker(WorkerConfig.from_namespace(a))
 
 
 def _add_report(p):
-    from calib.report import add_report_arguments
-    add_report_arguments(p)
+    p.add_argument("--storage", metavar="URL", default=None, help="optuna RDB URL (default sqlite:///calibration.db)")
+    p.add_argument("--study", metavar="NAME", default=None, help="study (default: the only one)")
+    p.add_argument("--out", metavar="DIR", required=True, help="output folder (index.html + PNGs)")
 
 
 def _run_report(a):
     from calib.report import run_report
-    return run_report(a)
+    return run_report(a.storage, a.study, a.out)
 
 
 SUBCOMMANDS = {

@@ -18,7 +18,7 @@ import numpy as np
 
 from calib.errors import MeasurementError
 
-__all__ = ["add_report_arguments", "run_report", "write_report"]
+__all__ = ["run_report", "write_report"]
 
 #: what extra laboratory measurement constrains a parameter the hopper leaves open
 EXTRA_MEASUREMENT = {
@@ -37,26 +37,18 @@ EXTRA_MEASUREMENT = {
 }
 
 
-def add_report_arguments(p):
-    p.add_argument("--storage", metavar="URL", default=None, help="optuna RDB URL (default sqlite:///calibration.db)")
-    p.add_argument("--study", metavar="NAME", default=None, help="study (default: the only one)")
-    p.add_argument("--out", metavar="DIR", required=True, help="output folder (index.html + PNGs)")
+def run_report(storage: str | None, study_name: str | None, out: str) -> int:
+    """Write the report of study ``study_name`` (None: the only one) in ``storage`` (an optuna
+    RDB URL; None: sqlite:///calibration.db) into the folder ``out``; returns the exit code."""
+    from calib.fit.storage import load_existing, open_storage, quiet_optuna, resolve_url, sqlite_path
 
-
-def run_report(a) -> int:
-    from calib.fit.study import _quiet_optuna
-    from calib.fit.storage import load_existing, open_storage, resolve_url
-
-    _quiet_optuna()
-    url = resolve_url(a.storage)
-    from calib.fit.storage import sqlite_path
-
+    quiet_optuna()
+    url = resolve_url(storage)
     p = sqlite_path(url)
     if p is not None and not os.path.exists(p):
         raise MeasurementError(f"storage file {p!r} does not exist")
-    storage = open_storage(url, heartbeat_s=60)
-    study = load_existing(storage, a.study)
-    path = write_report(study, url, a.out)
+    study = load_existing(open_storage(url, heartbeat_s=60), study_name)
+    path = write_report(study, url, out)
     print(f"wrote {path}")
     return 0
 
@@ -158,26 +150,34 @@ def _history_figure(trials, targets, out):
     return _save(fig, out, "history.png")
 
 
-def _importance(study, trials, space):
-    """optuna's fANOVA importance; Spearman |rho| of parameter vs objective as a fallback."""
-    try:
-        import optuna
+def _importance(study, trials, space, targets):
+    """Importance of each parameter for the angle error |angle - target| (deg) of the feasible
+    trials: optuna's fANOVA evaluator, seeded (0), on a study of those trials alone, so the
+    penalties given to failed trials do not weigh; |Spearman rho| when fewer than 4 qualify."""
+    import optuna
 
-        if len(trials) >= 4:
-            imp = optuna.importance.get_param_importances(study)
+    feasible = [t for t in trials if t.user_attrs.get("feasible") and t.user_attrs.get("angle_deg") is not None]
+    errors = [abs(float(t.user_attrs["angle_deg"]) - float(targets["repose_deg"])) for t in feasible]
+    if len(feasible) >= 4:
+        scratch = optuna.create_study(direction="minimize")
+        scratch.add_trials([optuna.trial.create_trial(params=t.params, distributions=t.distributions, value=e)
+                            for t, e in zip(feasible, errors)])
+        try:
+            imp = optuna.importance.get_param_importances(
+                scratch, evaluator=optuna.importance.FanovaImportanceEvaluator(seed=0))
             if imp:
-                return dict(imp), "optuna fANOVA"
-    except Exception:
-        pass
+                return dict(imp), f"fANOVA (seed 0) on the angle error of {len(feasible)} feasible trials"
+        except (ValueError, RuntimeError):
+            pass
     from scipy.stats import spearmanr
 
     out = {}
-    v = np.array([t.value for t in trials], float)
+    v = np.array(errors, float)
     for p in space:
-        x = np.array([t.params.get(p["name"], np.nan) for t in trials], float)
+        x = np.array([t.params.get(p["name"], np.nan) for t in feasible], float)
         ok = np.isfinite(x) & np.isfinite(v)
         out[p["name"]] = float(abs(spearmanr(x[ok], v[ok])[0])) if ok.sum() > 3 else 0.0
-    return out, "|Spearman rho| with the objective"
+    return out, f"|Spearman rho| with the angle error of {len(feasible)} feasible trials"
 
 
 def _importance_figure(imp, how, out):
@@ -260,40 +260,24 @@ def _fmt(v, nd=4):
     return html.escape(str(v))
 
 
-def write_report(study, url, out) -> str:
-    import optuna
-
-    from calib.fit.study import acceptable_trials, best_trial
-    from calib.fit.space import Param
-
-    os.makedirs(out, exist_ok=True)
-    d = study.user_attrs["definition"]
-    targets, space = d["targets"], d["space"]
-    all_trials = study.get_trials(deepcopy=False)
-    trials = [t for t in all_trials if t.state == optuna.trial.TrialState.COMPLETE]
+def _trial_states(all_trials) -> dict:
     states = {}
     for t in all_trials:
         states[t.state.name.lower()] = states.get(t.state.name.lower(), 0) + 1
-    acc = acceptable_trials(study)
-    best = best_trial(study)
-    figs = {"frames": _frames_figure(study, url, best, d, out)}
-    if trials:
-        figs["history"] = _history_figure(trials, targets, out)
-        imp, how = _importance(study, trials, space)
-        figs["importance"] = _importance_figure(imp, how, out)
-        figs["acceptable"] = _scatter_matrix(trials, acc, space, out)
-        figs["time"], _, wall = _time_figure(trials, out)
-    else:
-        imp, how, wall = {}, "", 0.0
-    params = [Param(**p) for p in space]
-    # identification: fraction of each range spanned by the acceptable set
+    return states
+
+
+def _identification(params, acc) -> list:
+    """Per parameter: (Param, values among acceptable trials, fraction of the range they span)."""
     ident = []
     for p in params:
         vals = [t.params[p.name] for t in acc if p.name in t.params]
         span = abs(p.normalised(max(vals)) - p.normalised(min(vals))) if len(vals) > 1 else None
         ident.append((p, vals, span))
-    loose = [p.name for p, v, s in ident if s is not None and s > 0.3] or \
-        ([p.name for p in params] if len(acc) <= 1 else [])
+    return ident
+
+
+def _target_rows(targets, best) -> list:
     ba = best.user_attrs if best is not None else {}
     rows = [("repose angle (deg)", f"{targets['repose_deg']:.2f} +- {targets['repose_tol_deg']:.2f}",
              _fmt(ba.get("angle_deg")), _fmt(ba.get("angle_within"))),
@@ -307,24 +291,25 @@ def write_report(study, url, out) -> str:
     if targets.get("discharge_s") is not None:
         rows.append(("discharge duration (s)", f"{targets['discharge_s']:.3f} +- {targets['discharge_tol_s']:.3f}",
                      _fmt(ba.get("discharge_s")), _fmt(ba.get("discharge_within"))))
-    walls = [t.user_attrs.get("wall_s") or 0.0 for t in trials]
-    t_first = min((t.datetime_start for t in all_trials if t.datetime_start), default=None)
-    t_last = max((t.datetime_complete for t in all_trials if t.datetime_complete), default=None)
-    span_s = (t_last - t_first).total_seconds() if t_first and t_last else 0.0
-    per_hour = (len(trials) / span_s * 3600.0) if span_s > 0 else None
-    h = []
-    w = h.append
+    return rows
+
+
+def _html_head(w, study, url, d) -> None:
+    name = html.escape(study.study_name)
     w("<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>")
-    w(f"<title>Calibration report: {html.escape(study.study_name)}</title>")
+    w(f"<title>Calibration report: {name}</title>")
     w("<style>body{font-family:sans-serif;max-width:1200px;margin:1em auto;padding:0 1em}"
       "table{border-collapse:collapse}td,th{border:1px solid #bbb;padding:3px 8px;text-align:left}"
       "img{max-width:100%}.warn{color:#a40}</style></head><body>")
-    w(f"<h1>Calibration report: {html.escape(study.study_name)}</h1>")
+    w(f"<h1>Calibration report: {name}</h1>")
     w(f"<p>Storage {html.escape(_redact(url))}; scale <b>{html.escape(d['sim']['scale'])}</b>; sampler "
       f"{html.escape(d['sampler'])}; generated {time.strftime('%Y-%m-%d %H:%M:%S')}.</p>")
     w("<nav><a href='#frames'>frames</a> | <a href='#targets'>targets</a> | <a href='#history'>history</a> | "
       "<a href='#importance'>importance</a> | <a href='#acceptable'>acceptable set</a> | "
       "<a href='#extra'>extra measurement</a> | <a href='#counts'>trials and time</a></nav>")
+
+
+def _html_frames_and_targets(w, figs, best, targets) -> None:
     w("<h2 id='frames'>Filmed and best simulated pile</h2>")
     w(f"<img src='{figs['frames']}' alt='filmed frame beside the best simulated frame'>")
     n_seeds = (best.user_attrs.get("n_seeds") or 1) if best is not None else 1
@@ -334,38 +319,62 @@ def write_report(study, url, out) -> str:
           "(seeds).</p>")
     w("<h2 id='targets'>Targets and achieved values (best trial)</h2><table>"
       "<tr><th>quantity</th><th>target</th><th>achieved</th><th>within</th></tr>")
-    for r in rows:
+    for r in _target_rows(targets, best):
         w("<tr>" + "".join(f"<td>{c}</td>" for c in r) + "</tr>")
     w("</table>")
     if best is not None:
         w("<p>Fitted values (best trial %d): %s</p>" % (best.number, ", ".join(
             f"{html.escape(k)} = {v:.4g}" for k, v in best.params.items())))
-    if "history" in figs:
-        w(f"<h2 id='history'>Optimisation history</h2><img src='{figs['history']}' alt='optimisation history'>")
-        w(f"<h2 id='importance'>Parameter importance</h2><img src='{figs['importance']}' alt='parameter importance'>")
-        w("<h2 id='acceptable'>Parameter combinations that meet the targets</h2>")
-        w(f"<p>{len(acc)} of {len(trials)} finished trials meet every target within tolerance. "
-          + ("<b>The calibration is not unique</b>: the scatter matrix shows the trade-offs (e.g. friction "
-             "against bond strength) along which the hopper test cannot tell the combinations apart.</p>"
-             if len(acc) > 1 else "</p>"))
-        w(f"<img src='{figs['acceptable']}' alt='scatter matrix of acceptable parameter combinations'>")
-        w("<table><tr><th>parameter</th><th>search range</th><th>acceptable range</th><th>fraction of range</th></tr>")
-        for p, vals, span in ident:
-            w(f"<tr><td>{p.name}</td><td>{p.lo:.3g} - {p.hi:.3g}{' (log)' if p.log else ''}</td>"
-              f"<td>{(f'{min(vals):.3g} - {max(vals):.3g}') if vals else '-'}</td><td>{_fmt(span, 2)}</td></tr>")
-        w("</table>")
-    else:
+
+
+def _html_search(w, figs, trials, acc, ident, how) -> None:
+    if "history" not in figs:
         w("<p class='warn'>No finished trial yet.</p>")
+        return
+    w(f"<h2 id='history'>Optimisation history</h2><img src='{figs['history']}' alt='optimisation history'>")
+    w(f"<h2 id='importance'>Parameter importance</h2><p>Evaluator: {html.escape(how)}.</p>"
+      f"<img src='{figs['importance']}' alt='parameter importance'>")
+    w("<h2 id='acceptable'>Parameter combinations that meet the targets</h2>")
+    if not acc:
+        w(f"<p class='warn'><b>No trial met the targets</b> ({len(trials)} finished). The best trial above is the "
+          "closest; its achieved values show which target it misses.</p>")
+        return
+    w(f"<p>{len(acc)} of {len(trials)} finished trials meet every target within tolerance. "
+      + ("<b>The calibration is not unique</b>: the scatter matrix shows the trade-offs (e.g. friction "
+         "against bond strength) along which the hopper test cannot tell the combinations apart.</p>"
+         if len(acc) > 1 else "</p>"))
+    w(f"<img src='{figs['acceptable']}' alt='scatter matrix of acceptable parameter combinations'>")
+    w("<table><tr><th>parameter</th><th>search range</th><th>acceptable range</th><th>fraction of range</th></tr>")
+    for p, vals, span in ident:
+        w(f"<tr><td>{p.name}</td><td>{p.lo:.3g} - {p.hi:.3g}{' (log)' if p.log else ''}</td>"
+          f"<td>{(f'{min(vals):.3g} - {max(vals):.3g}') if vals else '-'}</td><td>{_fmt(span, 2)}</td></tr>")
+    w("</table>")
+
+
+def _html_extra(w, acc, ident, params) -> None:
     w("<h2 id='extra'>Which extra measurement would pin down what the hopper cannot</h2><ul>")
-    if loose:
-        for name in loose:
-            w(f"<li><b>{html.escape(name)}</b> (acceptable values span much of its range): "
-              f"{html.escape(EXTRA_MEASUREMENT.get(name, 'an independent test sensitive to it'))}</li>")
-    else:
+    if not acc:
+        w("<li>Nothing met the targets, so nothing is pinned yet: widen the search space or check the "
+          "targets before asking for extra measurements.</li></ul>")
+        return
+    loose = [p.name for p, v, s in ident if s is not None and s > 0.3] or \
+        ([p.name for p in params] if len(acc) <= 1 else [])
+    for name in loose:
+        w(f"<li><b>{html.escape(name)}</b> (acceptable values span much of its range): "
+          f"{html.escape(EXTRA_MEASUREMENT.get(name, 'an independent test sensitive to it'))}</li>")
+    if not loose:
         w("<li>Every searched parameter is confined to a narrow part of its range by the hopper test.</li>")
     w("</ul>")
+
+
+def _html_counts(w, figs, all_trials, trials, wall) -> None:
+    walls = [t.user_attrs.get("wall_s") or 0.0 for t in trials]
+    t_first = min((t.datetime_start for t in all_trials if t.datetime_start), default=None)
+    t_last = max((t.datetime_complete for t in all_trials if t.datetime_complete), default=None)
+    span_s = (t_last - t_first).total_seconds() if t_first and t_last else 0.0
+    per_hour = (len(trials) / span_s * 3600.0) if span_s > 0 else None
     w("<h2 id='counts'>Trial counts and times</h2><table>")
-    for k, v in sorted(states.items()):
+    for k, v in sorted(_trial_states(all_trials).items()):
         w(f"<tr><td>{html.escape(k)}</td><td>{v}</td></tr>")
     w(f"<tr><td>wall time per finished trial (mean / max, s)</td><td>{_fmt(float(np.mean(walls)) if walls else None)} / "
       f"{_fmt(float(np.max(walls)) if walls else None)}</td></tr>")
@@ -376,17 +385,52 @@ def write_report(study, url, out) -> str:
         w(f"<p class='warn'>trial {t.number}: {html.escape(str(t.user_attrs.get('failure')))}</p>")
     if "time" in figs:
         w(f"<p>Where the time goes (sum over finished trials, {wall:.0f} s in all):</p><img src='{figs['time']}' alt='time split'>")
+
+
+def _html_tail(w) -> None:
     w("<h2>All finished trials</h2><p><a href='trials.json'>trials.json</a> holds every trial's parameters and records.</p>")
     w("<script>window.addEventListener('load',function(){var im=document.images,ok=0,bad=0;"
       "for(var i=0;i<im.length;i++){if(im[i].complete&&im[i].naturalWidth>0)ok++;else bad++;}"
       "document.body.setAttribute('data-images-ok',ok);document.body.setAttribute('data-images-broken',bad);});</script>")
     w("</body></html>")
-    with open(os.path.join(out, "trials.json"), "w") as fh:
-        json.dump([{"number": t.number, "state": t.state.name, "value": t.value, "params": t.params,
-                    "user_attrs": t.user_attrs} for t in all_trials], fh, indent=1, default=str)
+
+
+def write_report(study, url, out) -> str:
+    """Write ``out/index.html``, its PNG figures and ``out/trials.json``; returns the page's path."""
+    import optuna
+
+    from calib.fit.results import acceptable_trials, best_trial
+    from calib.fit.space import Param
+    from dem.util.files import write_text
+
+    os.makedirs(out, exist_ok=True)
+    d = study.user_attrs["definition"]
+    targets, space = d["targets"], d["space"]
+    all_trials = study.get_trials(deepcopy=False)
+    trials = [t for t in all_trials if t.state == optuna.trial.TrialState.COMPLETE]
+    acc, best = acceptable_trials(study), best_trial(study)
+    figs = {"frames": _frames_figure(study, url, best, d, out)}
+    how, wall = "", 0.0
+    if trials:
+        figs["history"] = _history_figure(trials, targets, out)
+        imp, how = _importance(study, trials, space, targets)
+        figs["importance"] = _importance_figure(imp, how, out)
+        figs["acceptable"] = _scatter_matrix(trials, acc, space, out)
+        figs["time"], _, wall = _time_figure(trials, out)
+    params = [Param(**p) for p in space]
+    ident = _identification(params, acc)
+    h = []
+    _html_head(h.append, study, url, d)
+    _html_frames_and_targets(h.append, figs, best, targets)
+    _html_search(h.append, figs, trials, acc, ident, how)
+    _html_extra(h.append, acc, ident, params)
+    _html_counts(h.append, figs, all_trials, trials, wall)
+    _html_tail(h.append)
+    write_text(os.path.join(out, "trials.json"), json.dumps(
+        [{"number": t.number, "state": t.state.name, "value": t.value, "params": t.params,
+          "user_attrs": t.user_attrs} for t in all_trials], indent=1, default=str))
     path = os.path.join(out, "index.html")
-    with open(path, "w") as fh:
-        fh.write("\n".join(h))
+    write_text(path, "\n".join(h))
     return path
 
 

@@ -22,7 +22,7 @@ import re
 
 from calib.errors import MeasurementError
 
-__all__ = ["StorageError", "StudyMismatchError", "resolve_url", "open_storage", "create_or_load",
+__all__ = ["quiet_optuna", "StorageError", "StudyMismatchError", "resolve_url", "open_storage", "create_or_load",
            "load_existing", "frames_dir", "redact"]
 
 
@@ -165,3 +165,15 @@ def _first_difference(old: dict, new: dict) -> str | None:
         if json.dumps(old.get(k), sort_keys=True) != json.dumps(new.get(k), sort_keys=True):
             return labels[k]
     return None
+
+
+def quiet_optuna() -> None:
+    """Silence optuna's info logging and its experimental / future warnings."""
+    import warnings
+
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    for cat in (FutureWarning, getattr(optuna.exceptions, "ExperimentalWarning", FutureWarning)):
+        warnings.filterwarnings("ignore", category=cat, module="optuna")
+    warnings.filterwarnings("ignore", message=".*(deprecated|experimental).*")

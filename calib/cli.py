@@ -78,17 +78,18 @@ def _add_fit(p):
                    help="outlet at which it did not flow (m; the seed: 0.013)")
     p.add_argument("--tolerance", type=float, default=1.0, metavar="DEG",
                    help="base tolerance on the repose angle (deg, default 1); the video's uncertainty adds to it")
-    p.add_argument("--card-in", metavar="F", help="input card (sizes, density, fixed values); default: "
+    p.add_argument("--card-in", "--card", dest="card_in", metavar="F", help="input card (sizes, density, fixed values); default: "
                    "<video stem>_card_in.json beside the video if present, else the seed card")
     p.add_argument("--card-out", metavar="F", help="write the fitted card here")
     _common(p)
     p.add_argument("--study", metavar="NAME", default=None, help="study name (default: derived from the targets)")
-    p.add_argument("--scale", choices=["paper", "quick"], default="paper")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--scale", choices=["paper", "quick"], default="paper",
+                   help="paper: the seed's radii; quick: radii x2, for a fit in minutes")
+    p.add_argument("--seed", type=int, default=0, help="seed of the fills and of the sampler")
     p.add_argument("--repeats", type=int, default=3, help="seeds (fills) averaged for promising trials (default 3)")
     p.add_argument("--flow-votes", type=int, default=5, metavar="N",
                    help="fills that vote on 'flows' when the first one jams (odd, default 5)")
-    p.add_argument("--sampler", choices=["tpe", "cmaes", "random"], default="tpe")
+    p.add_argument("--sampler", choices=["tpe", "cmaes", "random"], default="tpe", help="optuna sampler")
     p.add_argument("--param", action="append", default=[], metavar="NAME=LO:HI[:log]",
                    help="override a range, or NAME=fixed to keep the card value; repeatable")
     p.add_argument("--rolling", action="store_true", help="also search the rolling resistance")
@@ -104,7 +105,7 @@ def _common(p):
                    help="stop starting trials after S seconds (default 2700 paper, 540 quick)")
     p.add_argument("--heartbeat", type=int, default=30, metavar="S", help="trial heartbeat interval (s)")
     p.add_argument("--grace", type=int, default=None, metavar="S", help="heartbeat grace period (s, default 2x heartbeat)")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
 
 
 def _add_worker(p):
@@ -150,11 +151,34 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
+class _HelpWithDefaults(argparse.HelpFormatter):
+    """Shows ``(default: X)`` after a flag's help where X says something and the text does not."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        default = action.default
+        if "default" in text or default in (None, False, argparse.SUPPRESS) or default == []:
+            return text
+        return f"{text} (default: %(default)s)"
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("regolith-anchor")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="calib", description="Hopper-test calibration tools")
+    p = _Parser(prog="calib", description="Hopper-test calibration tools: measure footage, fit DEM "
+                "contact parameters to it, report the fit")
+    p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for name, (help_, add, _) in SUBCOMMANDS.items():
-        add(sub.add_parser(name, help=help_, description=help_))
+        add(sub.add_parser(name, help=help_, description=help_,
+                           formatter_class=_HelpWithDefaults))
     return p
 
 

@@ -150,10 +150,18 @@ def _history_figure(trials, targets, out):
     return _save(fig, out, "history.png")
 
 
+def _importance_evaluators():
+    """optuna's fANOVA seeded at 0 (needs scikit-learn), else PED-ANOVA (deterministic)."""
+    import optuna
+
+    return (("fANOVA (seed 0)", lambda: optuna.importance.FanovaImportanceEvaluator(seed=0)),
+            ("PED-ANOVA (deterministic)", lambda: optuna.importance.PedAnovaImportanceEvaluator()))
+
+
 def _importance(study, trials, space, targets):
     """Importance of each parameter for the angle error |angle - target| (deg) of the feasible
-    trials: optuna's fANOVA evaluator, seeded (0), on a study of those trials alone, so the
-    penalties given to failed trials do not weigh; |Spearman rho| when fewer than 4 qualify."""
+    trials, on a study of those trials alone (so the penalties given to failed trials do not
+    weigh): :func:`_importance_evaluators` in turn; |Spearman rho| when fewer than 4 qualify."""
     import optuna
 
     feasible = [t for t in trials if t.user_attrs.get("feasible") and t.user_attrs.get("angle_deg") is not None]
@@ -162,13 +170,13 @@ def _importance(study, trials, space, targets):
         scratch = optuna.create_study(direction="minimize")
         scratch.add_trials([optuna.trial.create_trial(params=t.params, distributions=t.distributions, value=e)
                             for t, e in zip(feasible, errors)])
-        try:
-            imp = optuna.importance.get_param_importances(
-                scratch, evaluator=optuna.importance.FanovaImportanceEvaluator(seed=0))
+        for how, evaluator in _importance_evaluators():
+            try:
+                imp = optuna.importance.get_param_importances(scratch, evaluator=evaluator())
+            except (ImportError, ValueError, RuntimeError):
+                continue
             if imp:
-                return dict(imp), f"fANOVA (seed 0) on the angle error of {len(feasible)} feasible trials"
-        except (ValueError, RuntimeError):
-            pass
+                return dict(imp), f"{how} on the angle error of {len(feasible)} feasible trials"
     from scipy.stats import spearmanr
 
     out = {}
@@ -337,7 +345,8 @@ def _html_search(w, figs, trials, acc, ident, how) -> None:
     w("<h2 id='acceptable'>Parameter combinations that meet the targets</h2>")
     if not acc:
         w(f"<p class='warn'><b>No trial met the targets</b> ({len(trials)} finished). The best trial above is the "
-          "closest; its achieved values show which target it misses.</p>")
+          "closest; its achieved values show which target it misses. The trials searched so far:</p>")
+        w(f"<img src='{figs['acceptable']}' alt='scatter matrix of the trials searched'>")
         return
     w(f"<p>{len(acc)} of {len(trials)} finished trials meet every target within tolerance. "
       + ("<b>The calibration is not unique</b>: the scatter matrix shows the trade-offs (e.g. friction "

@@ -49,7 +49,7 @@ def test_fit_resumes_without_repeating(tmp_path):
     from dem.io.card import load_card
     c = load_card(str(tmp_path / "c.json"))     # what `dem anchor --card` loads
     assert c.data["contact"]["friction"] == pytest.approx(cal["fitted"]["friction"])
-    assert os.path.exists(tmp_path / "s" / "trial_0.png")
+    assert os.path.exists(tmp_path / "s_frames" / "s" / "trial_0.png")   # beside the database
     # an existing study made with other targets is refused
     r = calib(["fit", "--target", "repose_deg=33+-1", "--storage", str(db), "--study", "s", "--scale", "quick"],
               tmp_path, analytic=True)

@@ -35,11 +35,28 @@ class StudyMismatchError(MeasurementError):
 
 
 def resolve_url(url: str | None) -> str:
+    """The SQLAlchemy URL of a ``--storage`` value: None = ``sqlite:///calibration.db`` in the
+    working folder, a plain path = a SQLite file, ``postgresql://`` = PostgreSQL through the
+    driver the ``postgres`` extra installs (psycopg 3) unless psycopg2 is the one present."""
     if not url:
         return "sqlite:///" + os.path.abspath("calibration.db")
     if "://" not in url:
         return "sqlite:///" + os.path.abspath(url)
+    for plain in ("postgresql://", "postgres://"):
+        if url.startswith(plain) and _postgres_driver() == "psycopg":
+            return "postgresql+psycopg://" + url[len(plain):]
     return url
+
+
+def _postgres_driver() -> str | None:
+    """The PostgreSQL driver that is installed: psycopg2 (SQLAlchemy's default for a plain
+    ``postgresql://``), else psycopg (3), else None."""
+    import importlib.util
+
+    for name in ("psycopg2", "psycopg"):
+        if importlib.util.find_spec(name) is not None:
+            return name
+    return None
 
 
 def redact(url: str) -> str:
@@ -78,7 +95,7 @@ def open_storage(url: str | None, heartbeat_s: int = 60, grace_s: int | None = N
         eng.dispose()
     except ModuleNotFoundError as e:
         raise StorageError(f"storage {redact(url)}: database driver missing ({e.name}); "
-                           f"install it (PostgreSQL: pip install psycopg2-binary)") from None
+                           f"install it (PostgreSQL: pip install 'regolith-anchor[postgres]')") from None
     except Exception as e:  # sqlalchemy.exc.* and driver errors
         msg = " ".join(str(getattr(e, "orig", None) or e).split())[:200]
         raise StorageError(f"storage {redact(url)} is unreachable: {msg}") from None
@@ -101,8 +118,11 @@ def _connect_args(url: str) -> dict:
 
 
 def frames_dir(url: str, study: str) -> str:
+    """The folder of a study's rendered trial frames, made if missing: ``<db>_frames/<study>``
+    beside a SQLite file; for a database server ``$CALIB_FRAMES_DIR/<study>`` (a folder every
+    worker shares), else ``./calib_frames/<study>``."""
     p = sqlite_path(resolve_url(url))
-    base = os.path.dirname(os.path.abspath(p)) if p else \
+    base = os.path.splitext(os.path.abspath(p))[0] + "_frames" if p else \
         os.environ.get("CALIB_FRAMES_DIR") or os.path.abspath("calib_frames")
     d = os.path.join(base, study)
     os.makedirs(d, exist_ok=True)

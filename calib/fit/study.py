@@ -135,12 +135,14 @@ def run_fit(cfg: FitConfig) -> int:
     quiet_optuna()
     cfg.check()
     url = resolve_url(cfg.storage)
-    storage = open_storage(url, cfg.heartbeat_s, cfg.grace_s)          # fail fast on a bad URL
-    targets, meas = build_targets(cfg.video, cfg.opening, cfg.no_flow_opening, cfg.targets,
-                                  cfg.targets_file, cfg.tolerance)
     card_path = cfg.card_in or default_card_in(cfg.video)
     card_in = _load_card(card_path)
+    for path in cfg.enqueue:
+        _load_card(path, "--enqueue")
     space = build_space(cfg.params, cfg.rolling, card_in)
+    targets, meas = build_targets(cfg.video, cfg.opening, cfg.no_flow_opening, cfg.targets,
+                                  cfg.targets_file, cfg.tolerance)
+    storage = open_storage(url, cfg.heartbeat_s, cfg.grace_s)   # only once the input is good
     sim_cfg = SimConfig(scale=cfg.scale, seed=cfg.seed, repeats=cfg.repeats, flow_votes=cfg.flow_votes,
                         camera=camera_for(cfg.video, targets.opening_m))
     name = cfg.study or f"hopper-{targets.fingerprint()}-{cfg.scale}"

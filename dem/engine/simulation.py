@@ -25,25 +25,16 @@ import pandas as pd
 from dem.engine import geometry as geo
 from dem.engine.checkpoint import read_checkpoint, write_checkpoint
 from dem.engine.contact import BOND_INTACT
-from dem.util.errors import SimulationError, require_finite_array, require_nonnegative, require_positive
-from dem.engine.kernels import PAIR_OUT_COLS, STATUS_NONFINITE, STATUS_REBUILD, advance, prime_forces
+from dem.engine.kernels import STATUS_NONFINITE, STATUS_REBUILD, advance, prime_forces
 from dem.engine.kinematics import PrescribedMotion
-from dem.engine.materials import (COL_DEFINED, COL_KN, COL_KS, COL_MODEL, MODEL_LINEAR, ContactLaw, Material,
-                        pair_table, rayleigh_time)
-from dem.engine.neighbors import (CellGrid, PairSearch, bin_particles, carry_pair_state, carry_wall_state,
-                        cell_axes, cell_strides, drop_fixed_pairs, gather_blocks, outside_domain,
-                        pair_blocks, transpose_cross_pairs)
-from dem.engine.recycle import Recycled, zero_rows
-from dem.engine.walls import PrimitiveTable, wall_candidates
+from dem.engine.lists import NeighbourLists
+from dem.engine.materials import COL_DEFINED, COL_MODEL, MODEL_LINEAR, ContactLaw, Material, pair_table
+from dem.engine.neighbors import CellGrid, PairSearch, bin_particles
+from dem.engine.tools import Tool, tool_arrays, tool_displacements, tool_record
+from dem.engine.time_step import DEFAULT_SAFETY, stable_time_step
+from dem.engine.walls import PrimitiveTable
+from dem.util.errors import SimulationError, require_finite_array, require_nonnegative, require_positive
 
-#: default fraction of the stability limit used when no time step is given
-DEFAULT_SAFETY = 0.5
-#: coordination number assumed by the linear stability limit (dense packing)
-DESIGN_COORDINATION = 6.0
-#: tangential spring against the reduced mass 2/7 m* of a rolling sphere pair: k_eff = 3.5 ks
-TANGENTIAL_MASS_FACTOR = 3.5
-#: a Hertz time step may not exceed this fraction of the Rayleigh time of the smallest particle
-HERTZ_LIMIT_FRACTION_OF_RAYLEIGH = 0.3
 #: initial overlaps above this fraction of the smaller radius are refused
 INITIAL_OVERLAP_TOLERANCE = 0.05
 #: below this many particles the kernels run on one thread (with the OpenMP layer, 2 threads
@@ -51,22 +42,7 @@ INITIAL_OVERLAP_TOLERANCE = 0.05
 SMALL_SYSTEM = 256
 
 
-class Tool:
-    """A rigid tool: primitives in its body frame, moved by a :class:`PrescribedMotion`.
-
-    The body frame's origin is the tool's reference point; loads are reported as the force on
-    the tool (N) and the torque about the reference point (N m), world frame.
-    """
-
-    def __init__(self, name: str, motion: PrescribedMotion, index: int):
-        self.name = name
-        self.motion = motion
-        self.index = index
-        self.primitives: list[int] = []
-        self.bound_radius = 0.0
-
-
-class Simulation:
+class Simulation(NeighbourLists):
     """A DEM simulation of spheres. See the module docstring."""
 
     def __init__(self, domain_lo, domain_hi, gravity=(0.0, 0.0, -9.81), skin: float | None = None,
@@ -203,37 +179,11 @@ class Simulation:
 
     # ------------------------------------------------------------------ time step
     def stable_time_step(self) -> float:
-        """Stability limit (s) of the explicit integration for the current particles and laws.
-
-        Linear contacts: ``sqrt(2 m_min / (Z k_eff))`` with ``k_eff = max(kn, 3.5 ks)`` and
-        ``Z = 6``. A sphere in a packing with Z contacts has its highest vibration frequency below
-        ``sqrt(2 Z k / m)`` (Gershgorin bound of the stiffness matrix), and the tangential spring acts
-        on the reduced mass 2/7 m* once rotation is included (hence 3.5 ks); velocity Verlet is stable
-        for ``dt < 2 / omega_max``. Z = 6 is a dense packing's mean coordination. For kn = ks this is
-        0.31 sqrt(m_min / kn): dense damped packings were seen to gain energy at 0.4-0.5
-        sqrt(m/kn). Hertz contacts: 0.3 x the Rayleigh time of the smallest particle.
-        """
+        """Stability limit (s) of the explicit integration for the current particles and laws
+        (:func:`dem.engine.time_step.stable_time_step`)."""
         if self.n_particles == 0:
             raise ValueError("add particles before asking for the time step")
-        table = self.table
-        limit = math.inf
-        for mi in np.unique(self.mat):
-            sel = self.mat == mi
-            m_min = float(self.mass[sel].min())
-            r_min = float(self.rad[sel].min())
-            for mj in range(len(self.materials)):
-                row = table[mi, mj]
-                if row[COL_DEFINED] == 0:
-                    continue
-                if row[COL_MODEL] == MODEL_LINEAR:
-                    k_eff = max(row[COL_KN], TANGENTIAL_MASS_FACTOR * row[COL_KS])
-                    limit = min(limit, math.sqrt(2.0 * m_min / (DESIGN_COORDINATION * k_eff)))
-                else:
-                    mat = self.materials[int(mi)]
-                    limit = min(limit, HERTZ_LIMIT_FRACTION_OF_RAYLEIGH * rayleigh_time(mat, r_min))
-        if not math.isfinite(limit):
-            raise ValueError("no contact law defined for the particle materials")
-        return limit
+        return stable_time_step(self.materials, self.table, self.mat, self.mass, self.rad)
 
     def set_time_step(self, dt: float | None = None, fraction: float | None = None) -> None:
         """Ask for a time step: ``dt`` in s, or ``fraction`` of the stability limit, or neither
@@ -312,146 +262,6 @@ class Simulation:
         self._forces_valid = False
         self._ready = True
 
-    def _empty_lists(self) -> None:
-        self.pair_i = np.zeros(0, dtype=np.int32)
-        self.pair_j = np.zeros(0, dtype=np.int32)
-        self.pair_hist = np.zeros((0, 6))
-        self.bond_state = np.zeros(0, dtype=np.int8)
-        self.bond_ref = np.zeros(0)
-        self.cand_p = np.zeros(0, dtype=np.int64)
-        self.cand_k = np.zeros(0, dtype=np.int64)
-        self.cand_hist = np.zeros((0, 6))
-        self.has_bonds = False
-
-    # ------------------------------------------------------------------ rebuild
-    def remove_particles(self, indices) -> None:
-        """Delete the given particles now (counted in ``removed`` / ``removed_mass``)."""
-        idx = np.unique(np.asarray(indices, dtype=np.int64))
-        if idx.size == 0:
-            return
-        if idx[0] < 0 or idx[-1] >= self.n_particles:
-            raise ValueError(f"indices must be in [0, {self.n_particles - 1}]")
-        doomed = np.zeros(self.n_particles, dtype=bool)
-        doomed[idx] = True
-        if not self._ready:
-            self.removed += int(idx.size)
-            self.removed_mass += float(self.mass[doomed].sum())
-            self._permute_particles(np.flatnonzero(~doomed))
-            return
-        self._rebuild(doomed)
-        self._forces_valid = False
-
-    def _kept_particles(self, doomed=None):
-        """Indices of the particles still inside the domain and not ``doomed`` (None when all
-        are kept); the others are counted as removed. A non-finite position stops the run."""
-        first_bad, out = outside_domain(self.pos, self.domain_lo, self.domain_hi)
-        if first_bad >= 0:
-            raise SimulationError(self._nonfinite_message(int(first_bad)))
-        out = out.view(np.bool_)
-        if doomed is not None:
-            out |= doomed
-        if not np.any(out):
-            return None
-        self.removed += int(out.sum())
-        self.removed_mass += float(self.mass[out].sum())
-        return np.flatnonzero(~out)
-
-    def _permute_particles(self, new_to_old: np.ndarray) -> None:
-        """Reorder/drop the per-particle arrays (new index -> old index)."""
-        for name in ("pos", "vel", "omg", "force", "torque", "rad", "mass", "mat", "ids", "fixed"):
-            setattr(self, name, np.take(getattr(self, name), new_to_old, axis=0))
-        self.inv_mass = 1.0 / self.mass
-        self.inv_inertia = 1.0 / (0.4 * self.mass * self.rad**2)
-        if self.fixed.any():
-            self.inv_mass[self.fixed] = 0.0
-            self.inv_inertia[self.fixed] = 0.0
-
-    def _rebuild(self, doomed=None) -> None:
-        """Remove escaped (and ``doomed``) particles, sort spatially, rebuild pair and wall lists
-        with their histories.
-
-        Called at a moment when the walls' world positions are those of ``self.time``."""
-        kept = self._kept_particles(doomed)
-        g = self.grid
-        pos = self.pos if kept is None else self.pos[kept]
-        # cells numbered along the particles' shortest extent first (neighbors.cell_axes): the
-        # pair search sees the coordinates in that axis order
-        axes = cell_axes(pos)
-        dims = g.dims[axes]
-        pos_axes = np.ascontiguousarray(pos[:, axes])
-        cell_of, cell_start, order = bin_particles(pos_axes, self.domain_lo[axes],
-                                                   g.cell_size[axes], dims)
-        new_to_old = order if kept is None else kept[order]
-        old_to_new = np.full(self.n_particles, -1, dtype=np.int64)
-        old_to_new[new_to_old] = np.arange(new_to_old.size)
-        self._permute_particles(new_to_old)
-        n = self.n_particles
-        cell_of = cell_of[order]
-        start, pi, pj = self._pair_search()(pos_axes[order], self.rad, self.skin, cell_of,
-                                            cell_start, dims, replaced=(self.pair_i, self.pair_j))
-        if self.fixed.any():
-            start, pi, pj = drop_fixed_pairs(start, pi, pj, self.fixed)
-        hist = self._hist_buffers().take(pj.size, keep=self.pair_hist)
-        zero_rows(hist)
-        state = np.zeros(pj.size if self.has_bonds else 0, dtype=np.int8)
-        ref = np.zeros(pj.size if self.has_bonds else 0)
-        lost = carry_pair_state(old_to_new, self.pair_i, self.pair_j, self.pair_hist,
-                                self.bond_state, self.bond_ref, start, pj, hist, state, ref)
-        if self.has_bonds:
-            self.bonds_lost_by_separation += int(lost.sum())
-            self.bond_state, self.bond_ref = state, ref
-        self.pair_start, self.pair_i, self.pair_j, self.pair_hist = start, pi, pj, hist
-        # wall candidates, sorted by particle then primitive
-        self._update_tool_world(self.time)
-        # the same cells (after the sort, cell c holds slots cell_start[c]...)
-        slots = np.arange(n, dtype=np.int64)
-        cp, ck = wall_candidates(self.pos, self.rad, self.skin, self.walls.ptypes, self.walls.world,
-                                 self.walls.active, self.domain_lo, g.cell_size, g.dims,
-                                 cell_strides(g.dims, axes), cell_start, slots)
-        srt = np.argsort(cp * max(len(self.walls), 1) + ck, kind="stable")
-        cp, ck = cp[srt], ck[srt]
-        cand_start = np.searchsorted(cp, np.arange(n + 1)).astype(np.int64)
-        chist = np.zeros((cp.size, 6))
-        carry_wall_state(old_to_new, self.cand_p, self.cand_k, self.cand_hist, cand_start, ck, chist)
-        self.cand_p, self.cand_k, self.cand_hist, self.cand_start = cp, ck, chist, cand_start
-        self.tool_cands = np.flatnonzero(self.walls.owner[ck] >= 0).astype(np.int64)
-        self.pos_ref = self.pos.copy()
-        self.derive_list_arrays()
-        self._tool_ref = [t.motion.pose(self.time) for t in self.tools]
-        self.rebuilds += 1
-
-    def _reused(self, attr: str, make):
-        """The rebuild's reused buffers held in ``attr`` (:mod:`dem.engine.recycle`; made by ``make()``
-        on first use, also after a checkpoint load: they are not saved)."""
-        if getattr(self, attr, None) is None:
-            setattr(self, attr, make())
-        return getattr(self, attr)
-
-    def _pair_search(self) -> PairSearch:
-        """The pair search with its reused buffers."""
-        return self._reused("_pair_search_buffers", PairSearch)
-
-    def _hist_buffers(self) -> Recycled:
-        """The two buffers of the pair histories: ``pair_hist`` is a view of one of them, valid
-        until the next rebuild."""
-        return self._reused("_pair_hist_buffers", lambda: Recycled((6,)))
-
-    def derive_list_arrays(self) -> None:
-        """The arrays that follow from the pair and wall lists (not saved in checkpoints): the
-        pair blocks (from the positions of the last rebuild, ``pos_ref``, so a reloaded run
-        gets the same blocks and the same sums), the cross-block reaction slots by j, the
-        kernels' output rows, the pair activity flags (all on: the next force evaluation visits
-        every pair) and the gather's work blocks."""
-        n = self.n_particles
-        self.pair_blocks = pair_blocks(self.pos_ref, self.rad, self.pair_start, self.pair_j)
-        self.jstart, self.jslot = transpose_cross_pairs(n, self.pair_start, self.pair_j,
-                                                        self.pair_blocks)
-        self.pair_out = np.zeros((int(self.jstart[-1]), PAIR_OUT_COLS))
-        self.pair_active = np.ones(self.pair_j.size, dtype=np.int8)
-        self.cand_out = np.zeros((self.cand_k.size, 6))
-        self.disp2 = np.zeros(n)
-        self.gather_blocks = gather_blocks(self.jstart, self.cand_start)
-
     def _update_tool_world(self, t: float) -> None:
         for tool in self.tools:
             R, x = tool.motion.pose(t)
@@ -491,21 +301,6 @@ class Simulation:
         return int(np.sum(self.bond_state == BOND_INTACT)) if self.has_bonds else 0
 
     # ------------------------------------------------------------------ running
-    def _tool_arrays(self, t0: float, nsteps: int):
-        """Tool poses at the ends of the next steps and velocities at their mid-points."""
-        nt = len(self.tools)
-        R = np.zeros((nsteps, nt, 3, 3))
-        x = np.zeros((nsteps, nt, 3))
-        v = np.zeros((nsteps, nt, 3))
-        w = np.zeros((nsteps, nt, 3))
-        ts = t0 + self.dt * np.arange(1, nsteps + 1)
-        for tool in self.tools:
-            Rt, xt, _, _ = tool.motion.poses(ts)
-            _, _, vt, wt = tool.motion.poses(ts - 0.5 * self.dt)
-            R[:, tool.index], x[:, tool.index] = Rt, xt
-            v[:, tool.index], w[:, tool.index] = vt, wt
-        return R, x, v, w, self._tool_displacements(R, x)
-
     def run(self, duration: float | None = None, steps: int | None = None, progress: bool = False,
             callback=None) -> None:
         """Advance by ``duration`` seconds or ``steps`` steps, recording every ``record_every`` steps.
@@ -559,7 +354,7 @@ class Simulation:
         return 1 if self.n_particles < SMALL_SYSTEM else numba.config.NUMBA_NUM_THREADS
 
     def _advance_chunk(self, nsteps: int) -> None:
-        R, x, v, w, disp = self._tool_arrays(self.time, nsteps)
+        R, x, v, w, disp = tool_arrays(self.tools, self._tool_ref, self.dt, self.time, nsteps)
         nt = len(self.tools)
         if not hasattr(self, "_tool_total") or self._tool_total.shape[0] != nt:
             self._tool_total = np.zeros((nt, 6))
@@ -585,7 +380,7 @@ class Simulation:
                 self.time += self.dt
                 self._rebuild()
                 self.time -= self.dt
-                disp = self._tool_displacements(R, x)
+                disp = tool_displacements(self.tools, self._tool_ref, R, x)
                 resume = True
         self._forces_valid = True
         self._tool_steps += nsteps
@@ -602,17 +397,6 @@ class Simulation:
         tools = (R, x, zeros, zeros, np.zeros(1), np.zeros((nt, 6)), np.zeros((nt, 6)))
         prime_forces(*self._kernel_args(), tools, self._table, params, counters)
         self._forces_valid = True
-
-    def _tool_displacements(self, R, x):
-        """Largest displacement (m) of any tool point per step, relative to the last rebuild."""
-        out = np.zeros(R.shape[0])
-        for tool in self.tools:
-            R0, x0 = self._tool_ref[tool.index]
-            rel = np.einsum("nij,kj->nik", R[:, tool.index], R0)
-            cos = np.clip((np.trace(rel, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
-            d = np.linalg.norm(x[:, tool.index] - x0, axis=1) + np.arccos(cos) * tool.bound_radius
-            out = np.maximum(out, d)
-        return out
 
     def _nonfinite_message(self, i: int) -> str:
         parts = []
@@ -640,16 +424,7 @@ class Simulation:
                "removed": self.removed, "kinetic_J": self.kinetic_energy(),
                "potential_J": self.potential_energy(), "bonds_intact": self.bonds_intact,
                "bonds_broken": self.bonds_broken + self.bonds_lost_by_separation}
-        for tool in self.tools:
-            R, x = tool.motion.pose(self.time)
-            last = self._tool_last[tool.index]
-            mean = self._tool_total[tool.index] / max(self._tool_steps, 1)
-            for a, ax in enumerate("xyz"):
-                row[f"{tool.name}_x{ax}_m"] = x[a]
-                row[f"{tool.name}_F{ax}_N"] = last[a]
-                row[f"{tool.name}_T{ax}_Nm"] = last[3 + a]
-                row[f"{tool.name}_F{ax}_mean_N"] = mean[a]
-                row[f"{tool.name}_T{ax}_mean_Nm"] = mean[3 + a]
+        row.update(tool_record(self.tools, self.time, self._tool_last, self._tool_total, self._tool_steps))
         self._tool_total[:] = 0.0
         self._tool_steps = 0
         self.records.append(row)

@@ -12,13 +12,29 @@ Schema (version 1; SI units in every key name)::
                  "restitution", "friction", "rolling_friction",
                  "cohesion_energy_density_J_per_m3", "bond_tensile_N", "bond_shear_N",
                  "bond_gap_tolerance_m"},
-     "wall": {"friction", "restitution", "rolling_friction"},
-     "tool": {"friction", "restitution", "rolling_friction"}}
+     "wall": {"friction", "restitution", "rolling_friction",
+              "cohesion_energy_density_J_per_m3" (optional, default 0)},
+     "tool": {same as "wall"}}
 
 One contact law serves every particle-particle pair (all classes); walls and tools use the
-particle law's stiffness (linear) or are rigid (hertz) with their own friction, restitution and
-rolling resistance, and never bond or cohere. Unknown, missing or out-of-range fields raise
-``ValueError`` naming the field.
+particle law's stiffness (linear) or are rigid (hertz) with their own friction, restitution,
+rolling resistance and cohesion (none unless given), and never bond. Unknown, missing or
+out-of-range fields raise ``ValueError`` naming the field.
+
+Cohesion (``cohesion_energy_density_J_per_m3`` = k, J/m3 = N/m2) is LIGGGHTS 3.8's
+``cohesion sjkr`` with ``cohesionEnergyDensity`` = k, so a LIGGGHTS value carries over as is: while
+touching (overlap delta > 0), an attraction ``F = k A`` (N) along the normal, A (m2) the area of
+the circle where the two surfaces cut (it does not enter the friction cap, LIGGGHTS'
+``tangential_reduce off``):
+
+* particle pair, radii Ri, Rj, centre distance d = Ri + Rj - delta:
+  ``A = pi/(4 d^2) (Ri+Rj-d)(d+Ri-Rj)(d-Ri+Rj)(d+Ri+Rj)``, about ``2 pi R* delta`` for small
+  overlaps (R* = Ri Rj / (Ri + Rj));
+* particle on a wall or tool (any primitive, treated as the plane through the contact point), radius
+  R, centre at d = R - delta from the surface: ``A = pi (R^2 - d^2) = pi delta (2 R - delta)``.
+
+(Before issue 20 the engine used ``pi R* delta``, half of it: a card made for that engine needs
+its cohesion halved to keep its behaviour.)
 """
 from __future__ import annotations
 
@@ -48,6 +64,7 @@ _CONTACT_COMMON = {"model", "restitution", "friction", "rolling_friction",
                    "bond_gap_tolerance_m"}
 _CONTACT_LINEAR = {"kn_N_per_m", "ks_N_per_m"}
 _SURFACE = {"friction", "restitution", "rolling_friction"}
+_SURFACE_OPTIONAL = {"cohesion_energy_density_J_per_m3"}
 
 
 def _check_keys(where: str, d, required: set, optional: set = frozenset()) -> None:
@@ -110,7 +127,8 @@ class Card:
         s = self.data[which]
         return ContactLaw(c["model"], kn=c.get("kn_N_per_m"), ks=c.get("ks_N_per_m"),
                           restitution=s["restitution"], friction=s["friction"],
-                          rolling_friction=s["rolling_friction"])
+                          rolling_friction=s["rolling_friction"],
+                          cohesion_energy_density=s.get("cohesion_energy_density_J_per_m3", 0.0))
 
     @property
     def bond_gap_tolerance(self) -> float:
@@ -201,8 +219,10 @@ def card_from_dict(d: dict) -> Card:
         except ValueError as exc:
             raise ValueError(f"card field contact.{key}: {exc}") from None
     for which in ("wall", "tool"):
-        _check_keys(which, d[which], _SURFACE)
-        for key, check in checks[:3]:
+        _check_keys(which, d[which], _SURFACE, _SURFACE_OPTIONAL)
+        for key, check in checks[:4]:
+            if key not in d[which]:
+                continue
             try:
                 check(_number(f"{which}.{key}", d[which][key]))
             except ValueError as exc:

@@ -17,7 +17,11 @@ Sub-models, each a few lines below:
 * rolling resistance, elastic-plastic spring (PFC rrlinear / LIGGGHTS epsd2): moment history
   M_r += -k_r w_t dt with k_r = kt R*^2, capped at mu_r R* Fn_elastic; or constant directional
   torque (LIGGGHTS cdt): M_r = -mu_r R* Fn_elastic w_t / |w_t|, no history;
-* SJKR cohesion: an attraction ``k_coh pi R* delta`` on every contact (re-forms on every contact);
+* SJKR cohesion (LIGGGHTS ``cohesion sjkr``): an attraction ``k_coh A`` while touching (re-forms
+  on every contact), A the area of the circle where the two surfaces cut: with d = Ri + Rj - delta,
+  ``A = pi/(4 d^2) (d+Ri+Rj)(d+Ri-Rj)(d-Ri+Rj)(Ri+Rj-d)``, computed as :func:`sjkr_area` from
+  R* and u = 1/(Ri + Rj); a wall is u = 0 (Rj infinite): ``A = pi delta (2 R - delta)``;
+  small overlaps give ``2 pi R* delta``;
 * contact bond (linear model): while intact the normal spring also carries tension about the
   installation overlap ``ref`` (<= 0 for bonds installed across a small gap), the shear spring has
   no slip; the bond breaks for good when the tension exceeds ``bond_tensile_N`` or the shear force
@@ -71,11 +75,23 @@ def law_row(table, mi, mj):
 
 
 @njit(cache=True, inline="always")
-def contact_law(law, delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, r_eff, m_eff, dt,
+def sjkr_area(delta, r_eff, inv_rsum):
+    """Area (m2) of the circle where two spheres overlapping by ``delta`` (m) intersect, from
+    R* = Ri Rj / (Ri + Rj) and ``inv_rsum`` = 1 / (Ri + Rj) (1/m); ``inv_rsum = 0`` is a sphere of
+    radius R* cut by a plane. Equal to LIGGGHTS' ``-pi/4 (d-Ri-Rj)(d+Ri-Rj)(d-Ri+Rj)(d+Ri+Rj) / d^2`` (with
+    d = Ri + Rj - delta, Ri Rj = R* (Ri + Rj)) and, at u = 0, to its wall's ``pi (R^2 - d^2)``."""
+    e = delta * inv_rsum
+    return math.pi * delta * (4.0 * r_eff - 2.0 * delta + delta * e) * (2.0 - e) / (
+        4.0 * (1.0 - e) * (1.0 - e))
+
+
+@njit(cache=True, inline="always")
+def contact_law(law, delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, r_eff, inv_rsum, m_eff, dt,
                 sx, sy, sz, rx, ry, rz, bond, ref):
     """One contact's forces and its new state (see the module docstring for the laws).
 
-    ``law`` is the material pair's law (:func:`law_row`). ``(sx, sy, sz)`` is the tangential
+    ``law`` is the material pair's law (:func:`law_row`). ``inv_rsum`` is 1 / (Ri + Rj) (1/m),
+    0 for a wall (cohesion area, :func:`sjkr_area`). ``(sx, sy, sz)`` is the tangential
     spring displacement (m) and ``(rx, ry, rz)`` the rolling moment (N m) of the last step,
     ``bond`` the bond state (BOND_NONE, BOND_INTACT, BOND_BROKEN, as a number) and ``ref`` an
     intact bond's installation overlap (m). Returns ``(fn, ftx, fty, ftz, mrx, mry, mrz, sx, sy,
@@ -144,7 +160,7 @@ def contact_law(law, delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, r_eff, m_eff, dt
     fty = -kt * sy if spring_slip else fty * h
     ftz = -kt * sz if spring_slip else ftz * h
 
-    fn -= cohesion * math.pi * r_eff * dpos
+    fn -= cohesion * sjkr_area(dpos, r_eff, inv_rsum)
 
     # rolling resistance on the rolling part of the relative angular velocity (the twist
     # about n is left out): constant torque against it, or the elastic-plastic spring

@@ -147,14 +147,16 @@ def _pair_laws(blk, count, work, dt):
         ny = work[blk, _w(g + 1, t)]
         nz = work[blk, _w(g + 2, t)]
         li = work[blk, _w(g + 12, t)]
+        delta = work[blk, _w(g + 3, t)]
+        inv_rsum = 1.0 / (li + work[blk, _w(g + 13, t)] + delta)  # li + lj = Ri + Rj - delta
         law = (work[blk, _w(lw, t)], work[blk, _w(lw + 1, t)], work[blk, _w(lw + 2, t)],
                work[blk, _w(lw + 3, t)], work[blk, _w(lw + 4, t)], work[blk, _w(lw + 5, t)],
                work[blk, _w(lw + 6, t)], work[blk, _w(lw + 7, t)], work[blk, _w(lw + 8, t)],
                work[blk, _w(lw + 9, t)], work[blk, _w(lw + 10, t)])
         fn, ftx, fty, ftz, mrx, mry, mrz, sx, sy, sz, rx, ry, rz, bond = contact_law(
-            law, work[blk, _w(g + 3, t)], nx, ny, nz, work[blk, _w(g + 4, t)],
+            law, delta, nx, ny, nz, work[blk, _w(g + 4, t)],
             work[blk, _w(g + 5, t)], work[blk, _w(g + 6, t)], work[blk, _w(g + 7, t)],
-            work[blk, _w(g + 8, t)], work[blk, _w(g + 9, t)], work[blk, _w(g + 10, t)],
+            work[blk, _w(g + 8, t)], work[blk, _w(g + 9, t)], work[blk, _w(g + 10, t)], inv_rsum,
             work[blk, _w(g + 11, t)], dt, work[blk, _w(h, t)], work[blk, _w(h + 1, t)],
             work[blk, _w(h + 2, t)], work[blk, _w(h + 3, t)], work[blk, _w(h + 4, t)],
             work[blk, _w(h + 5, t)], work[blk, _w(W_BOND, t)], work[blk, _w(W_REF, t)])
@@ -427,7 +429,7 @@ def gather_forces(pos, vel, omg, rad, mass, mat, force, torque, local_damping, j
                 vz = vel[i, 2] - li * ciz - wvz
                 fn, ftx, fty, ftz, mrx, mry, mrz, sx, sy, sz, hx, hy, hz, _b = contact_law(
                     law_row(table, mati, np.uint64(prim_mat[k])), delta, nx, ny, nz, vx, vy, vz,
-                    omg[i, 0] - wwx, omg[i, 1] - wwy, omg[i, 2] - wwz, rad[i], mass[i], dt,
+                    omg[i, 0] - wwx, omg[i, 1] - wwy, omg[i, 2] - wwz, rad[i], 0.0, mass[i], dt,
                     cand_hist[c, 0], cand_hist[c, 1], cand_hist[c, 2], cand_hist[c, 3],
                     cand_hist[c, 4], cand_hist[c, 5], 0, 0.0)
                 cand_hist[c, 0] = sx

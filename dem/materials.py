@@ -14,8 +14,10 @@ Common to both: restitution e in (0, 1] (normal dashpot, see :mod:`dem.damping`)
 (``rolling_model``): ``"spring"`` (default; elastic-plastic spring, PFC rrlinear / LIGGGHTS epsd2,
 k_r = k_s R*^2, moment capped at mu_r R* Fn) or ``"constant"`` (constant directional torque,
 LIGGGHTS cdt: moment mu_r R* Fn against the relative rolling velocity, no history; it chatters
-where the rolling velocity reverses, so a pile at rest is better served by the spring), SJKR cohesion ``cohesion_energy_density`` (J/m3,
-attraction k_coh * pi * R* * overlap while in contact), and contact-bond strengths
+where the rolling velocity reverses, so a pile at rest is better served by the spring), SJKR cohesion ``cohesion_energy_density`` k (J/m3,
+LIGGGHTS ``cohesion sjkr``: attraction k A while in contact, A the area of the circle where the
+two surfaces cut, about 2 pi R* overlap; for a wall pi overlap (2 R - overlap); see
+:func:`dem.contact.sjkr_area`), and contact-bond strengths
 ``bond_tensile_N``/``bond_shear_N`` (N) used when bonds are installed (linear model only).
 
 :func:`pair_table` turns materials and laws into a float64 array ``table[mi, mj, COL]`` read by

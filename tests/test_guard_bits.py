@@ -78,7 +78,7 @@ def _run_digest(model: str, threads: int) -> str:
 
 #: pinned results (sha256 of positions, velocities, spins, radii and the time series, 16 hex)
 EXPECTED = {
-    "hertz": "55a56d6c4df26a95",
+    "hertz": "2832cb5a6d7ffee4",
     "linear": "fa35c38566bda81d",
     "hopper": "e09e5b05757fe7e8",
 }

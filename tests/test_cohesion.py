@@ -186,7 +186,7 @@ def test_cohesion_reforms_after_lift_off():
 
 
 def test_card_wall_cohesion_is_optional():
-    from dem.card import card_from_dict, load_card
+    from dem.io.card import card_from_dict, load_card
 
     card = load_card(None)
     assert card.surface_law("wall").cohesion_energy_density == 0.0

@@ -9,7 +9,7 @@ import time
 import numba
 import numpy as np
 
-from dem.render.render import Camera, render_frame
+from dem.render import Camera, render_frame
 
 
 def main():

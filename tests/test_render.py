@@ -1,4 +1,4 @@
-"""Renderer and video writer (dem.render.render): geometry of the drawn discs, shading, occlusion,
+"""Renderer and video writer (dem.render): geometry of the drawn discs, shading, occlusion,
 walls and floor, colour mapping, MP4 + PNG + sidecar output, bad arguments."""
 import json
 import os
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from dem import Material, ContactLaw, Simulation, geometry
-from dem.render.render import (BACKGROUND_BGR, FLOOR_BGR, Camera, VideoRecorder, render_frame,
+from dem.render import (BACKGROUND_BGR, FLOOR_BGR, Camera, VideoRecorder, render_frame,
                         render_simulation, sidecar_path)
 
 BG = np.array(BACKGROUND_BGR)

@@ -65,7 +65,7 @@ class SimConfig:
 
 def camera_for(video: str | None, opening_m: float, image_size=(640, 480)) -> dict:
     """Camera (as a dict) of the simulated frames: the video's (sidecar) when it has one, else
-    the hopper film's default side view (``dem.trials.hopper.make_recorder`` framing)."""
+    the hopper film's default side view (``dem.render.hopper_side_view``, as the trial's film)."""
     if video:
         side = os.fspath(video) + ".json"
         if os.path.exists(side):
@@ -77,17 +77,16 @@ def camera_for(video: str | None, opening_m: float, image_size=(640, 480)) -> di
             except (OSError, ValueError, KeyError):
                 pass
     from dem.trials.hopper import HopperGeometry
-    from dem.render.render import Camera
+    from dem.render import hopper_side_view
 
-    g = HopperGeometry(opening_m)
-    cam = Camera.framing((-0.12, -0.05, 0.0), (0.12, 0.05, g.top_z_m + 0.01), image_size=image_size)
+    cam = hopper_side_view(HopperGeometry(opening_m).top_z_m, image_size=image_size)
     d = cam.to_dict()
     d.pop("px_per_m", None)
     return d
 
 
 def _camera(d):
-    from dem.render.render import Camera
+    from dem.render import Camera
 
     return Camera(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items()})
 
@@ -128,7 +127,7 @@ def _fin(v):
 
 def _one_seed(card, targets, cfg: SimConfig, seed: int, frame_path: str | None, times: dict):
     from dem.trials.hopper import run_hopper_trial
-    from dem.render.render import render_simulation
+    from dem.render import render_simulation
 
     r = run_hopper_trial(card, opening_m=targets.opening_m, scale=cfg.scale, seed=seed, keep_sim=True,
                          max_s=cfg.max_s, noflow_check_s=cfg.noflow_check_s, threads=idle_threads())

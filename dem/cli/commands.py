@@ -68,7 +68,7 @@ def _add_hopper(sub):
     p.add_argument("--outlet-height", type=float, default=None,
                    help="outlet height above the floor (m), in (0, 1]; default the seed's 0.16")
     p.add_argument("--no-cache", action="store_true", help="always refill the hopper")
-    p.add_argument("--video", action="store_true", help="side-view film (needs dem.render.render)")
+    p.add_argument("--video", action="store_true", help="side-view film (needs dem.render)")
     p.add_argument("--progress", action="store_true")
     p.add_argument("--out", required=True, help="output folder")
     p.set_defaults(func=_cmd_hopper)
@@ -173,7 +173,7 @@ def _add_anchor(sub):
                         "none); rerunning the command resumes")
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--video", action="store_true", help="write OUT/anchor.mp4 (needs dem.render.render)")
+    p.add_argument("--video", action="store_true", help="write OUT/anchor.mp4 (needs dem.render)")
     p.add_argument("--out", required=True, help="output folder")
     p.set_defaults(func=_cmd_anchor)
 
@@ -201,8 +201,8 @@ def _cmd_anchor(args) -> int:
     cfg.validate()
     if args.video:
         import importlib.util
-        if importlib.util.find_spec("dem.render.render") is None:  # fail before any work
-            raise ValueError("--video needs dem.render.render (render_frame, VideoRecorder), which is "
+        if importlib.util.find_spec("dem.render") is None:  # fail before any work
+            raise ValueError("--video needs dem.render (render_frame, VideoRecorder), which is "
                              "not available in this checkout yet; run without --video")
     bed = args.bed
     if bed is None:

@@ -180,18 +180,18 @@ def _plots(out_dir, frame, maps, bounds):
 
 
 def _video_recorder(path, bed: Bed | None = None):
-    """A ``dem.render.render.VideoRecorder`` (side view along +y of the bin, 30 frames per simulated
-    second... one frame every 1/30 s); clear ValueError when dem.render.render is not available."""
+    """A ``dem.render.VideoRecorder`` (side view along +y of the bin, 30 frames per simulated
+    second... one frame every 1/30 s); clear ValueError when dem.render is not available."""
     try:
-        from dem.render import render
+        from dem.render import Camera, VideoRecorder
     except ImportError:
-        raise ValueError("--video needs dem.render.render (render_frame, VideoRecorder), which is not "
+        raise ValueError("--video needs dem.render (render_frame, VideoRecorder), which is not "
                          "available in this checkout yet; run without --video") from None
     length = bed.length if bed is not None else 0.5
     height = bed.height if bed is not None else 0.1
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    camera = render.Camera(center=(0.0, 0.0, 0.6 * height), width_m=1.1 * length)
-    return render.VideoRecorder(path, camera, 30, 1.0 / 30)
+    camera = Camera(center=(0.0, 0.0, 0.6 * height), width_m=1.1 * length)
+    return VideoRecorder(path, camera, 30, 1.0 / 30)
 
 
 def force_frame(sim, start_x: float, bounds) -> pd.DataFrame:

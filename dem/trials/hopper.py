@@ -554,7 +554,7 @@ def run_hopper_trial(card=None, opening_m: float = 0.032, scale: str = "paper", 
                       "lost_mass_kg", "kinetic_translational_J"]])
         write_snapshot_npz(os.path.join(out, "final.npz"), sim)
         if video:
-            from dem.render.render import render_simulation
+            from dem.render import render_simulation
             import cv2
             img = render_simulation(sim, rec.camera, floor_z=0.0)
             ok, buf = cv2.imencode(".png", img)
@@ -582,10 +582,9 @@ def make_recorder(out: str, geom: HopperGeometry, floor_half: float, fps: float 
     """Side-view (x-z, looking along +y) film of the trial: ``out/hopper.mp4`` (+ sidecar JSON),
     real time by default (one frame every 1/fps s of simulated time)."""
     try:
-        from dem.render.render import Camera, VideoRecorder
+        from dem.render import VideoRecorder, hopper_side_view
     except ImportError:
-        raise ValueError("--video needs dem.render.render (the renderer), which is not available") from None
-    half = min(floor_half, 0.12)
-    cam = Camera.framing((-half, -0.05, 0.0), (half, 0.05, geom.top_z_m + 0.01), image_size=image_size)
+        raise ValueError("--video needs dem.render (the renderer), which is not available") from None
+    cam = hopper_side_view(geom.top_z_m, floor_half, image_size=image_size)
     return VideoRecorder(os.path.join(out, "hopper.mp4"), cam, fps=fps,
                          every_s=every_s if every_s else 1.0 / fps, floor_z=0.0)

@@ -27,7 +27,7 @@ import pandas as pd
 import calib
 from dem import ContactLaw, Material, Simulation, geometry, psd
 from dem.engine.packing import lattice_positions
-from dem.render.render import Camera, render_frame
+from dem.render import Camera, render_frame
 from dem.trials.repose import geometric_repose_angle
 
 HERE = os.path.dirname(os.path.abspath(__file__))

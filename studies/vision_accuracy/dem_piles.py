@@ -27,7 +27,7 @@ from dem import ContactLaw, Material, Simulation, geometry
 from dem.trials.repose import binned_repose_angle, geometric_repose_angle
 from dem.engine.packing import lattice_positions
 from dem.engine.psd import UniformRadius
-from dem.render.render import Camera, render_frame
+from dem.render import Camera, render_frame
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 

@@ -33,7 +33,9 @@ import numpy as np
 from numba import njit, prange
 
 from dem.engine.contact import BOND_BROKEN, BOND_INTACT, LAW_SIZE, contact_law, law_row
-from dem.engine.geometry import TRIANGLE, primitive_distance, transform_primitive
+from dem.engine.closest_point import primitive_distance
+from dem.engine.primitive_codes import TRIANGLE
+from dem.engine.primitive_placement import transform_primitive
 
 STATUS_DONE = 0
 STATUS_REBUILD = 1

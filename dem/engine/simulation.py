@@ -22,7 +22,7 @@ import numba
 import numpy as np
 import pandas as pd
 
-from dem.engine import geometry as geo
+from dem.engine.primitive_placement import primitive_aabb, transform_primitive
 from dem.engine.checkpoint import read_checkpoint, write_checkpoint
 from dem.engine.contact import BOND_INTACT
 from dem.util.errors import SimulationError, require_finite_array, require_nonnegative, require_positive
@@ -186,7 +186,7 @@ class Simulation:
             idx = self.walls.add(ptype, rows, material, tool.index)
         tool.primitives.extend(idx.tolist())
         for k in idx:
-            lo = np.array(geo.primitive_aabb(int(self.walls.ptypes[k]), self.walls.body[k]))
+            lo = np.array(primitive_aabb(int(self.walls.ptypes[k]), self.walls.body[k]))
             tool.bound_radius = max(tool.bound_radius, float(np.max(np.abs(lo))) * math.sqrt(3))
         self._ready = False
         return idx
@@ -456,8 +456,8 @@ class Simulation:
         for tool in self.tools:
             R, x = tool.motion.pose(t)
             for k in tool.primitives:
-                geo.transform_primitive(int(self.walls.ptypes[k]), self.walls.body[k], R, x,
-                                        self.walls.world[k])
+                transform_primitive(int(self.walls.ptypes[k]), self.walls.body[k], R, x,
+                                    self.walls.world[k])
 
     # ------------------------------------------------------------------ bonds
     def install_bonds(self, gap_tolerance: float = 0.0, materials=None) -> int:

@@ -12,17 +12,20 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from dem.engine import geometry as geo
+from dem.engine.closest_point import primitive_distance
+from dem.engine.geometry import convex_polygon_triangles, triangle_rows
+from dem.engine.primitive_codes import PARAM_WIDTH, TRIANGLE
+from dem.engine.primitive_placement import primitive_aabb
 from dem.engine.stl import read_stl
 
 
 class PrimitiveTable:
-    """Growing table of primitives (see :mod:`dem.engine.geometry` for the row layouts)."""
+    """Growing table of primitives (see :mod:`dem.engine.primitive_codes` for the row layouts)."""
 
     def __init__(self):
         self.ptypes = np.zeros(0, dtype=np.int64)
-        self.body = np.zeros((0, geo.PARAM_WIDTH))
-        self.world = np.zeros((0, geo.PARAM_WIDTH))
+        self.body = np.zeros((0, PARAM_WIDTH))
+        self.world = np.zeros((0, PARAM_WIDTH))
         self.material = np.zeros(0, dtype=np.int64)
         self.owner = np.zeros(0, dtype=np.int64)
         self.group = np.zeros(0, dtype=np.int64)
@@ -52,15 +55,15 @@ class PrimitiveTable:
 
     def add_mesh(self, triangles: np.ndarray, material: int, owner: int = -1) -> np.ndarray:
         """Triangles (n,3,3) in m forming one mesh: shared edges/vertices give one contact."""
-        rows = geo.triangle_rows(triangles)
-        return self.add(geo.TRIANGLE, rows, material, owner, self.new_group())
+        rows = triangle_rows(triangles)
+        return self.add(TRIANGLE, rows, material, owner, self.new_group())
 
     def add_stl(self, path: str, material: int, owner: int = -1, scale: float = 1.0) -> np.ndarray:
         return self.add_mesh(read_stl(path) * scale, material, owner)
 
     def add_polygon(self, vertices, material: int, owner: int = -1) -> np.ndarray:
         """A finite convex planar polygon (k,3) in m, stored as one mesh of fan triangles."""
-        return self.add_mesh(geo.convex_polygon_triangles(vertices), material, owner)
+        return self.add_mesh(convex_polygon_triangles(vertices), material, owner)
 
 
 @njit(cache=True)
@@ -70,7 +73,7 @@ def _count_or_fill(k, ptype, row, pos, rad, skin, reach, lo, cell_size, dims, st
     ``lo``, ``cell_size``, ``dims`` are per world axis; cell (x, y, z) has the id
     ``x stride[0] + y stride[1] + z stride[2]`` (:func:`neighbors.cell_strides`)."""
     n = pos.shape[0]
-    xmin, ymin, zmin, xmax, ymax, zmax = geo.primitive_aabb(ptype, row)
+    xmin, ymin, zmin, xmax, ymax, zmax = primitive_aabb(ptype, row)
     box_lo = np.array([xmin, ymin, zmin]) - reach
     box_hi = np.array([xmax, ymax, zmax]) + reach
     c_lo = np.zeros(3, dtype=np.int64)
@@ -91,7 +94,7 @@ def _count_or_fill(k, ptype, row, pos, rad, skin, reach, lo, cell_size, dims, st
     found = 0
     if n_cells > n:
         for i in range(n):
-            d, _, _, _, _ = geo.primitive_distance(ptype, row, pos[i, 0], pos[i, 1], pos[i, 2])
+            d, _, _, _, _ = primitive_distance(ptype, row, pos[i, 0], pos[i, 1], pos[i, 2])
             if d < rad[i] + skin and d > -rad[i]:
                 if write >= 0:
                     out_p[write + found] = i
@@ -103,8 +106,8 @@ def _count_or_fill(k, ptype, row, pos, rad, skin, reach, lo, cell_size, dims, st
                 c = x * stride[0] + y * stride[1] + z * stride[2]
                 for q in range(cell_start[c], cell_start[c + 1]):
                     i = order[q]
-                    d, _, _, _, _ = geo.primitive_distance(ptype, row, pos[i, 0], pos[i, 1],
-                                                           pos[i, 2])
+                    d, _, _, _, _ = primitive_distance(ptype, row, pos[i, 0], pos[i, 1],
+                                                       pos[i, 2])
                     if d < rad[i] + skin and d > -rad[i]:
                         if write >= 0:
                             out_p[write + found] = i

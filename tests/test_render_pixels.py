@@ -136,5 +136,7 @@ def test_hopper_framing(tmp_path):
     rec.close()
     wide.add_frame(np.zeros((720, 960, 3), np.uint8), 0.0)
     wide.close()
+    # one framing: the trial's film over a wide floor is the calibration's default camera
+    assert {k: v for k, v in dicts[1].items() if k != "px_per_m"} == dicts[3]
     got = hashlib.sha256(json.dumps(dicts, sort_keys=True).encode()).hexdigest()[:16]
     assert got == EXPECTED["framing"]

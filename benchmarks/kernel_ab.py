@@ -33,6 +33,10 @@ def import_other(checkout: str):
     init = os.path.join(checkout, "dem", "__init__.py")
     if not os.path.isfile(init):
         raise SystemExit(f"--other must be a checkout holding dem/__init__.py, got {checkout}")
+    if os.path.isdir(os.path.join(checkout, "dem", "engine")):
+        raise SystemExit("--other is a checkout of the layered layout (absolute imports: two of them "
+                         "cannot share one process); compare it with benchmarks/step_rate.py, whole "
+                         "processes alternating")
     spec = importlib.util.spec_from_file_location(
         "dem_other", init, submodule_search_locations=[os.path.dirname(init)])
     pkg = importlib.util.module_from_spec(spec)

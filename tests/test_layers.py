@@ -20,8 +20,8 @@ MAX_FILE_LINES = 500
 MAX_FUNCTION_LINES = 100
 #: functions allowed past MAX_FUNCTION_LINES, with the reason
 LONG_FUNCTIONS = {
-    ("dem/engine/kernels.py", "pair_forces"): "the compiled pair pass; each of its three passes is a loop over one chunk",
-    ("dem/engine/kernels.py", "gather_forces"): "the compiled gather; one loop over the work blocks",
+    ("dem/engine/pair_kernel.py", "pair_forces"): "the compiled pair pass; each of its three passes is a loop over one chunk",
+    ("dem/engine/gather_kernel.py", "gather_forces"): "the compiled gather; one loop over the work blocks",
 }
 
 

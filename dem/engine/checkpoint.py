@@ -10,7 +10,7 @@ import pickle
 
 from dem.util.files import atomic_open
 
-CHECKPOINT_FORMAT = "dem-checkpoint-3"  #: bump when the saved state changes (2: rolling_model, 3: fixed)
+CHECKPOINT_FORMAT = "dem-checkpoint-4"  #: bump when the saved state changes (2: rolling_model, 3: fixed, 4: layered modules)
 
 
 def write_checkpoint(path: str, state: dict) -> None:
@@ -27,6 +27,9 @@ def read_checkpoint(path: str) -> dict:
     with open(path, "rb") as fh:
         try:
             blob = pickle.load(fh)
+        except (ModuleNotFoundError, AttributeError):   # classes of an older module layout
+            raise ValueError(f"{path!r} was written by an older version of the engine (another "
+                             f"module layout): delete it and run again") from None
         except Exception as exc:  # corrupt or foreign file
             raise ValueError(f"{path!r} is not a dem checkpoint ({exc.__class__.__name__})") from None
     if not isinstance(blob, dict) or not str(blob.get("format", "")).startswith("dem-checkpoint"):

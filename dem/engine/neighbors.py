@@ -300,7 +300,7 @@ class PairSearch:
 @njit(cache=True)
 def transpose_cross_pairs(n, pair_start, pair_j, blocks):
     """CSR by j of the cross-block pairs (j in a later pair block than i, see
-    :func:`kernels.pair_forces`): ``jstart`` (n+1) and, per pair, its slot ``jslot[p]`` in that
+    :func:`dem.engine.pair_kernel.pair_forces`): ``jstart`` (n+1) and, per pair, its slot ``jslot[p]`` in that
     order, -1 for a pair within one block (pairs of one j in increasing pair order: a
     deterministic gather that reads the slots of particle j contiguously)."""
     m = pair_j.shape[0]

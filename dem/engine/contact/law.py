@@ -46,7 +46,7 @@ def contact_law(law, delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, r_eff, inv_rsum,
 
     Written without branches (every case is computed, then selected), so that a loop over many
     contacts whose inputs lie in one buffer compiles to vector instructions (the pair kernel's
-    law pass, :func:`kernels._pair_laws`; compile the caller with ``error_model="numpy"``: a
+    law pass, :func:`dem.engine.pair_kernel._pair_laws`; compile the caller with ``error_model="numpy"``: a
     division that may raise is an exit that keeps the loop scalar)."""
     (model, k_normal, k_shear, damp, tangential_damp_ratio, tensile, shear, mu, cohesion,
      mu_r, roll_model) = law

@@ -191,6 +191,7 @@ def run_liggghts(seed: int, k: float, n: int = N, workdir: str | None = None,
                "COH": "cohesion sjkr" if k > 0 else "", "DT": DT, "SKIN": 0.4 * R_MAX,
                "ZOUT": Z_OUT, "SETTLE": int(round(SETTLE_S / DT)), "RUN": int(round(run_s / DT)),
                "EVERY": every}
+        # (no "-screen none": Debian's 3.8.0 build crashed with it on this input)
         cmd = [exe, "-in", TEMPLATE, "-log", "log.liggghts"]
         for name, value in var.items():
             cmd += ["-var", name, value if isinstance(value, str) else repr(value)]

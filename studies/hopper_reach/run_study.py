@@ -4,7 +4,7 @@ quick scale when the cohesion (LIGGGHTS' SJKR definition, J/m3) and the rolling 
     NUMBA_NUM_THREADS=1 python studies/hopper_reach/run_study.py \
         --cohesion 0 1e4 3e4 6e4 1e5 --rolling 0.1 0.2 0.3 0.4 0.6 --openings 0.032 --seeds 0 1
 
-Each trial is ``dem.hopper.run_hopper_trial(card, opening, scale, seed)`` (the seed's rig: square
+Each trial is ``dem.trials.hopper.run_hopper_trial(card, opening, scale, seed)`` (the seed's rig: square
 hopper, faces at 60 deg, outlet 16 cm above a smooth floor; ``--scale quick``, the default: radii x 2) on
 ``card_liggghts_mirror.json`` (the issue-20 material) with only ``contact.
 cohesion_energy_density_J_per_m3`` and ``contact.rolling_friction = wall.rolling_friction``
@@ -23,8 +23,8 @@ import time
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.abspath(os.path.join(HERE, "..", "..")))
 
-from dem.card import card_from_dict, load_card  # noqa: E402
-from dem.hopper import run_hopper_trial  # noqa: E402
+from dem.io.card import card_from_dict, load_card  # noqa: E402
+from dem.trials.hopper import run_hopper_trial  # noqa: E402
 
 CARD = os.path.join(HERE, "card_liggghts_mirror.json")
 RESULTS = os.path.join(HERE, "results.csv")

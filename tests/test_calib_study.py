@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from _calib_helpers import VIDEO, calib, one_line_error, popen
+from conftest import require_service
 
 TGT = ["--target", "repose_deg=30+-1", "--no-flow-opening", "0.013"]
 
@@ -121,7 +122,7 @@ def test_bad_input_one_line_errors(tmp_path):
 def _pg_url():
     url = os.environ.get("CALIB_TEST_PG_URL")
     if not url:
-        pytest.skip("PostgreSQL test: CALIB_TEST_PG_URL is not set (.ci/run starts a server and sets it)")
+        require_service("PostgreSQL test: CALIB_TEST_PG_URL is not set (.ci/run starts a server and sets it)")
     try:
         import sqlalchemy as sa
         e = sa.create_engine(url)
@@ -129,9 +130,9 @@ def _pg_url():
             pass
         e.dispose()
     except ModuleNotFoundError as exc:
-        pytest.skip(f"PostgreSQL test: driver missing ({exc.name}); pip install 'psycopg[binary]'")
+        require_service(f"PostgreSQL test: driver missing ({exc.name}); pip install 'psycopg[binary]'")
     except Exception as exc:
-        pytest.skip(f"PostgreSQL test: server at CALIB_TEST_PG_URL unreachable ({str(exc)[:80]})")
+        require_service(f"PostgreSQL test: server at CALIB_TEST_PG_URL unreachable ({str(exc)[:80]})")
     return url
 
 
@@ -180,7 +181,7 @@ def _chromium():
         p = shutil.which(c)
         if p:
             return p
-    pytest.skip("report browser test: chromium is not installed (apt-get install -y chromium; .ci/run does)")
+    require_service("report browser test: chromium is not installed (apt-get install -y chromium; .ci/run does)")
 
 
 def test_report_in_headless_browser(tmp_path):

@@ -1,8 +1,12 @@
 """Reproducibility (thread count, reruns, checkpoint restart), removal accounting, file output."""
+import math
 import os
 
+import numba
 import numpy as np
 import pytest
+
+from conftest import require_service
 
 from dem import ContactLaw, Material, Simulation, SimulationError, geometry, psd
 from dem.io.checkpoint import load_checkpoint
@@ -86,11 +90,37 @@ def test_pair_blocks_sum_the_same_forces_in_place_or_through_rows(monkeypatch):
         assert np.abs(torque - results[0][1]).max() < 1e-12 * tscale
 
 
+@numba.njit(parallel=True, cache=True)
+def _threads_seen(n):
+    """How many distinct threads ran the iterations of a parallel loop (at the current mask)."""
+    seen = np.zeros(numba.config.NUMBA_NUM_THREADS, np.int64)
+    for k in numba.prange(n):
+        acc = 0.0
+        for q in range(20000):            # long enough that every thread takes a share
+            acc += math.sin(k + q)
+        seen[numba.get_thread_id()] += 1 if acc < 1e300 else 0
+    return int(np.sum(seen > 0))
+
+
 def test_bitwise_identical_for_1_and_2_threads_and_reruns():
+    """1, 2, 1 threads give the same bits. The 2-thread run must really use 2 threads: the
+    kernels' thread mask is checked during the run and a parallel loop at that mask must be run
+    by 2 distinct threads. Where fewer than 2 are available (NUMBA_NUM_THREADS < 2) the test
+    skips, and fails under CI (.ci/run machines have 2 cores; or set NUMBA_NUM_THREADS=2)."""
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        require_service(f"two-thread determinism: only {numba.config.NUMBA_NUM_THREADS} numba "
+                        f"thread available (set NUMBA_NUM_THREADS=2)")
     runs = []
     for threads in (1, 2, 1):
         sim = build(threads)
-        sim.run(steps=2500)
+        masks = []
+
+        def watch(s, masks=masks):
+            masks.append((numba.get_num_threads(), _threads_seen(64)))
+            return False
+
+        sim.run(steps=2500, callback=watch)
+        assert masks and all(m == (threads, threads) for m in masks), (threads, masks[:3])
         assert sim.rebuilds > 3  # the lists were rebuilt and histories carried several times
         runs.append((by_id(sim, sim.pos), by_id(sim, sim.omg), sim.timeseries()))
     for pos, omg, ts in runs[1:]:

@@ -268,15 +268,20 @@ def test_video_bad_path(tmp_path):
         VideoRecorder(tmp_path / "missing" / "a.mp4", Camera(), fps=30, every_s=0.01)
     with pytest.raises(ValueError, match="path"):
         VideoRecorder(tmp_path / "a.txt", Camera(), fps=30, every_s=0.01)
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    os.chmod(ro, 0o500)
-    try:
-        if not os.access(ro, os.W_OK):                    # (root can write anyway)
+    # a folder nobody can write in, root included (CI runs as root, which a chmod 0o500 folder
+    # does not stop): procfs refuses new entries in /proc/self whatever the caller's rights
+    assert not os.access("/proc/self", os.W_OK)
+    with pytest.raises(ValueError, match="path"):
+        VideoRecorder("/proc/self/a.mp4", Camera(), fps=30, every_s=0.01)
+    if os.geteuid() != 0:                                 # and a chmod-ed folder for the others
+        ro = tmp_path / "ro"
+        ro.mkdir()
+        os.chmod(ro, 0o500)
+        try:
             with pytest.raises(ValueError, match="path"):
                 VideoRecorder(ro / "a.mp4", Camera(), fps=30, every_s=0.01)
-    finally:
-        os.chmod(ro, 0o700)
+        finally:
+            os.chmod(ro, 0o700)
     with pytest.raises(ValueError, match="image"):
         rec = VideoRecorder(tmp_path / "b.mp4", Camera(image_size=(64, 48)), fps=30, every_s=0.01)
         rec.add_frame(np.zeros((10, 10, 3), np.uint8), 0.0)

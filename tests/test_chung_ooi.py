@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from dem.trials.impact import run_impact
@@ -128,3 +129,142 @@ def test_normalised_rebound_spin_plateau(material, ratio):
                      vt=ratio * mu * vn, steps_per_contact=STEPS)
     normalised = r * res.rebound_omega_rad_s / (mu * vn)
     assert normalised == pytest.approx(-5.0 * (1.0 + 1.0) / 2.0, rel=0.05)
+
+
+# ---------------------------------------------------------------- tests 6-8: spin
+# Chung & Ooi's tests 6-8 keep the normal speed constant and vary the spin: 6, a spinning sphere
+# on a rigid plane; 7, two identical spheres; 8, two spheres of unequal radii (R* and each
+# sphere's own torque lever). The reference page gives no table for them, so the expectations
+# are the rigid-body impulse closed forms (Maw, Barber & Fawcett 1976; Thornton & Yin 1991),
+# exact for any tangential model with Coulomb friction while the contact slides throughout
+# (|u0| > 3.5 mu (1 + e) vn, u0 the initial slip of the contact points), and in every regime
+# the conservation of angular momentum (about the contact point for the plane; of the pair,
+# exactly, for two spheres). Set-up after test 2: Al alloy, vn = 0.2 m/s; mu = 0.4, e = 1.
+AL = (2699.0, 70e9, 0.30)
+T6_MU, T6_VN = 0.4, 0.2
+
+
+@pytest.mark.parametrize("omega", [1.0, 3.0, 10.0, 20.0, 40.0])
+def test_t6_spinning_sphere_on_a_plane(omega):
+    """Sphere R = 0.1 m spinning at omega about +y hits the plane at vn = 0.2 m/s, no sideways
+    speed. Sliding throughout (R omega > 3.5 mu (1+e) vn = 0.56 m/s, omega > 5.6 rad/s):
+    v_x' = mu (1+e) vn, omega' = omega - 5 mu (1+e) vn / (2R) (0.2 %; measured 0.16000 m/s and
+    6.0016 / 16.0016 / 36.0016 rad/s at omega 10 / 20 / 40, closed form 0.16 and 6 / 16 / 36). Any omega: I omega + m R v_x
+    is conserved (friction acts at the contact point; the lever r - delta makes it exact to
+    ~delta/R = 5e-4, tolerance 2e-3 of I omega0)."""
+    rho, e_mod, nu = AL
+    r = 0.10
+    res = run_impact("hertz", "wall", r, rho, e_mod, nu, restitution=1.0, friction=T6_MU,
+                     vn=T6_VN, omega=omega, steps_per_contact=STEPS)
+    m = rho * 4.0 / 3.0 * math.pi * r**3
+    inertia = 0.4 * m * r**2
+    w_out = -res.rebound_omega_rad_s        # run_impact reports the spin about t x n = -y
+    assert res.restitution == pytest.approx(1.0, abs=1e-3)
+    l0, l1 = inertia * omega, inertia * w_out + m * r * res.rebound_vt_m_s
+    assert abs(l1 - l0) < 2e-3 * abs(l0), (l0, l1)
+    jt = T6_MU * 2.0 * T6_VN                 # mu (1 + e) vn
+    if r * omega > 3.5 * jt:                 # gross sliding: the closed forms
+        assert res.rebound_vt_m_s == pytest.approx(jt, rel=2e-3)
+        assert w_out == pytest.approx(omega - 2.5 * jt / r, rel=2e-3)
+    else:                                    # sticking: the spin is reduced, not reversed
+        assert 0.0 < res.rebound_vt_m_s < jt and 0.0 < w_out < omega
+
+
+def _pair_impact(r1, r2, vn, w1, w2, mu, steps=STEPS, material=AL):
+    """Sphere 1 (radius r1, above) and sphere 2 (r2, below) approach along z at the relative
+    speed vn (zero total momentum), spins w1, w2 about +y; Hertz, e = 1, friction mu, no
+    gravity. Returns (v1, w1, v2, w2 after; max normal force; contact duration; masses)."""
+    from dem import ContactLaw, Material, Simulation
+
+    rho, e_mod, nu = material
+    m1, m2 = (rho * 4.0 / 3.0 * math.pi * r**3 for r in (r1, r2))
+    m_eff, r_eff = m1 * m2 / (m1 + m2), r1 * r2 / (r1 + r2)
+    e_star = e_mod / (2.0 * (1.0 - nu**2))
+    t_c = 2.868 * (m_eff**2 / (r_eff * e_star**2 * vn)) ** 0.2
+    span = 4.0 * (r1 + r2)
+    sim = Simulation((-span,) * 3, (span,) * 3, gravity=(0.0, 0.0, 0.0), dt=t_c / steps,
+                     record_every=1, skin=0.5 * min(r1, r2), threads=1)
+    s = sim.add_material(Material("s", density=rho, youngs=e_mod, poisson=nu))
+    sim.set_contact(s, s, ContactLaw("hertz", restitution=1.0, friction=mu))
+    u1, u2 = m2 / (m1 + m2) * vn, m1 / (m1 + m2) * vn
+    sim.add_particles([[0.0, 0.0, r1], [0.0, 0.0, -r2]], [r1, r2], s,
+                      velocities=[[0.0, 0.0, -u1], [0.0, 0.0, u2]],
+                      omegas=[[0.0, w1, 0.0], [0.0, w2, 0.0]], check_overlap=False)
+    st = {"f": 0.0, "t_end": None, "prev": 0.0, "seen": False}
+
+    def watch(_s):
+        o = np.argsort(sim.ids)
+        d = sim.pos[o[0]] - sim.pos[o[1]]
+        dist = float(np.linalg.norm(d))
+        delta = r1 + r2 - dist
+        st["f"] = max(st["f"], float(sim.force[o[0]] @ d) / dist)
+        if delta > 0.0:
+            st["seen"] = True
+        elif st["seen"]:
+            prev = st["prev"]
+            st["t_end"] = sim.time - sim.dt + (prev / (prev - delta)) * sim.dt
+            return True
+        st["prev"] = delta
+        return False
+
+    sim.run(steps=50 * steps, callback=watch)
+    assert st["t_end"] is not None
+    o = np.argsort(sim.ids)
+    return (sim.vel[o[0]].copy(), sim.omg[o[0]].copy(), sim.vel[o[1]].copy(), sim.omg[o[1]].copy(),
+            st["f"], st["t_end"], m1, m2, sim.pos[o].copy())
+
+
+def _check_pair(r1, r2, vn, w1, w2, mu):
+    rho, e_mod, nu = AL
+    v1, o1, v2, o2, f_max, t_c, m1, m2, x = _pair_impact(r1, r2, vn, w1, w2, mu)
+    i1, i2 = 0.4 * m1 * r1**2, 0.4 * m2 * r2**2
+    # momentum and angular momentum of the pair: exact (the two levers meet at one point)
+    p = m1 * v1 + m2 * v2
+    assert np.abs(p).max() < 1e-9 * m1 * vn
+    l0 = i1 * w1 + i2 * w2                    # (about y; the centres start on the z axis)
+    l1 = (i1 * o1[1] + i2 * o2[1] + m1 * np.cross(x[0], v1)[1] + m2 * np.cross(x[1], v2)[1])
+    assert abs(l1 - l0) < 1e-9 * max(abs(l0), i1 * abs(w1) + i2 * abs(w2)), (l0, l1)
+    # normal: e = 1 and Hertz with R* = r1 r2 / (r1 + r2), m* = m1 m2 / (m1 + m2)
+    vn_out = v1[2] - v2[2]
+    assert vn_out == pytest.approx(vn, rel=2e-3)
+    m_eff, r_eff = m1 * m2 / (m1 + m2), r1 * r2 / (r1 + r2)
+    e_star = e_mod / (2.0 * (1.0 - nu**2))
+    delta = (15.0 * m_eff * vn**2 / (16.0 * e_star * math.sqrt(r_eff))) ** 0.4
+    assert f_max == pytest.approx(4.0 / 3.0 * e_star * math.sqrt(r_eff) * delta**1.5, rel=0.01)
+    assert t_c == pytest.approx(2.868 * (m_eff**2 / (r_eff * e_star**2 * vn)) ** 0.2, rel=0.01)
+    # tangential: slip of the contact points u = v1x - v2x - r1 w1 - r2 w2; while it slides
+    # throughout, the impulse on 1 is J = -sign(u0) mu (1 + e) m* vn, and each sphere turns by
+    # its own lever: dv1 = J/m1, dv2 = -J/m2, dw1 = -r1 J / I1, dw2 = -r2 J / I2
+    u0 = -r1 * w1 - r2 * w2
+    jn = m_eff * 2.0 * vn
+    if abs(u0) > 3.5 * mu * 2.0 * vn:
+        j = -math.copysign(mu * jn, u0)
+        assert v1[0] == pytest.approx(j / m1, rel=2e-3)
+        assert v2[0] == pytest.approx(-j / m2, rel=2e-3)
+        assert o1[1] - w1 == pytest.approx(-r1 * j / i1, rel=2e-3)
+        assert o2[1] - w2 == pytest.approx(-r2 * j / i2, rel=2e-3)
+    else:  # sticking: the slip is reduced and the tangential impulse stays below mu Jn
+        u1 = v1[0] - v2[0] - r1 * o1[1] - r2 * o2[1]
+        assert abs(m1 * v1[0]) < mu * jn * (1 + 1e-6) and abs(u1) < abs(u0)
+    return v1, o1, v2, o2
+
+
+@pytest.mark.parametrize("omega", [1.0, 10.0, 40.0])
+def test_t7_oblique_impact_of_two_identical_spheres(omega):
+    """Two R = 0.1 m Al spheres, relative normal speed 0.2 m/s, both spinning at omega about +y
+    (the contact points slide past each other at 2 R omega; slides throughout for omega > 2.8
+    rad/s): closed forms (0.2 %; measured v1x 0.08001 m/s, dw -1.9995 rad/s against 0.08 and -2), pair momentum and angular momentum (1e-9), Hertz F_max and t_c
+    with R* = R/2 (1 %). Opposite spins (run_impact's 'sphere' target) would roll without slip."""
+    v1, o1, v2, o2 = _check_pair(0.1, 0.1, T6_VN, omega, omega, T6_MU)
+    assert o1[1] == pytest.approx(o2[1], rel=1e-9)  # symmetric
+
+
+@pytest.mark.parametrize("omega", [1.0, 10.0, 40.0])
+def test_t8_oblique_impact_of_unequal_spheres(omega):
+    """R1 = 0.1 m above R2 = 0.05 m (m1 = 8 m2, R* = R1/3), relative normal speed 0.2 m/s, the
+    big one spinning at omega, the small one still: Hertz F_max and t_c with R* and m* (1 %),
+    rebound velocities and spins from the impulse closed forms, each sphere turned by its own
+    lever (dw2/dw1 = r2 I1 / (r1 I2) = (r1/r2)^4 = 16 for one density; 0.2 %; measured dw1
+    -0.4444, dw2 -7.1090 rad/s against -0.4444 and -7.1111 at omega 10 and 40), pair
+    momentum and angular momentum exact (1e-9: the levers li + lj = distance)."""
+    v1, o1, v2, o2 = _check_pair(0.1, 0.05, T6_VN, omega, 0.0, T6_MU)

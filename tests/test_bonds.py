@@ -127,3 +127,89 @@ def test_install_bonds_gap_tolerance():
     assert abs(sim.pos[_by_id(sim, 0), 2] - sim.pos[_by_id(sim, 1), 2]) < 2 * R + 2 * g
     assert sim.vel[_by_id(sim, 2), 2] == pytest.approx(u, rel=1e-12)
     assert np.allclose(sim.force[[_by_id(sim, 2), _by_id(sim, 3)]], 0.0)
+
+
+# ---------------------------------------------------------------- combined tension and shear
+# Opposite velocities (+-un along the line of centres, +-ut across it) load the bond's normal and
+# shear springs at once. They are independent linear oscillators: normal force
+# A_n sin(w_n t), A_n = 2 un sqrt(m* kn), w_n = sqrt(kn / m*); shear force A_t sin(w_t t),
+# A_t = 2 ut sqrt(m_t ks), w_t = sqrt(ks / m_t), m_t = 2/7 m* (see the shear test). The criterion
+# (docs/engine.md, PFC linearcbond) is independent: broken for good at the first step where
+# tension > T or |Fs| > S, whatever the other component; then an ordinary frictional contact.
+W_N = math.sqrt(KN / M_EFF)
+M_T = 2.0 / 7.0 * M_EFF
+W_T = math.sqrt(KN / M_T)
+
+
+def _combined(an, at):
+    """Run with tension amplitude an (N, > 0 pulls apart, < 0 pushes together first) and shear
+    amplitude at (N); return the history of (t, tension, shear, overlap, |xi|, intact)."""
+    un, ut = 0.5 * an / math.sqrt(M_EFF * KN), 0.5 * at / math.sqrt(M_T * KN)
+    sim = _pair_sim(velocities=[[ut, 0.0, un], [-ut, 0.0, -un]])
+    rows = []
+
+    def watch(s):
+        i, j = _by_id(s, 0), _by_id(s, 1)
+        d = s.pos[i] - s.pos[j]
+        dist = np.linalg.norm(d)
+        n = d / dist
+        fn = float(s.force[i] @ n)
+        xi = float(np.linalg.norm(s.pair_hist[:, 0:3], axis=1).max()) if len(s.pair_hist) else 0.0
+        rows.append((s.time, -fn, float(np.linalg.norm(s.force[i] - fn * n)), 2 * R - dist, xi,
+                     s.bonds_intact))
+        return False
+
+    sim.run(steps=int(1.5 * math.pi / W_N / sim.dt), callback=watch)
+    return sim, np.array(rows)
+
+
+@pytest.mark.parametrize("an, at, mode", [(1.5 * T, 0.9 * S, "tension"), (0.9 * T, 1.5 * S, "shear"),
+                                          (1.5 * T, 1.5 * S, "first")])
+def test_bond_under_tension_and_shear_breaks_on_the_first_strength_reached(an, at, mode):
+    """Tension and shear together: the bond breaks at the step where the first of the two
+    reaches its strength (1.5 x strength amplitudes: tension at asin(T/A_n)/w_n, shear at
+    asin(S/A_t)/w_t), with the other component at its closed-form value, at the overlap
+    -T/kn (tension) or the shear spring |xi| = S/ks (shear) of the linear springs (2 %); a
+    component below its strength alone never breaks it."""
+    sim, h = _combined(an, at)
+    assert sim.bonds_broken == 1 and sim.bonds_intact == 0
+    last = np.flatnonzero(h[:, 5] == 1)[-1]
+    t_b, ten, shear, overlap, xi = h[last, :5]
+    t_n = math.asin(T / an) / W_N if an > T else math.inf
+    t_s = math.asin(S / at) / W_T if at > S else math.inf
+    if mode == "first":
+        mode = "tension" if t_n < t_s else "shear"
+        assert mode == "shear"  # w_t = sqrt(3.5) w_n: the shear spring gets there first
+    want_t = min(t_n, t_s)
+    assert t_b == pytest.approx(want_t, rel=0.02, abs=2 * sim.dt)
+    if mode == "tension":
+        assert ten == pytest.approx(T, rel=0.02) and overlap == pytest.approx(-T / KN, rel=0.02)
+        assert shear == pytest.approx(at * math.sin(W_T * t_b), rel=0.02, abs=0.02 * S)
+        assert shear < S
+    else:
+        assert shear == pytest.approx(S, rel=0.02) and xi == pytest.approx(S / KN, rel=0.02)
+        assert ten == pytest.approx(an * math.sin(W_N * t_b), rel=0.02, abs=0.02 * T)
+        assert ten < T
+    # broken for good, no tension after the break: the spheres part (pulling) or the contact
+    # goes on as an ordinary one and ends at zero overlap (pushing), never pulling
+    after = h[last + 1:]
+    assert np.all(after[:, 5] == 0) and np.all(after[:, 1] <= 1e-12)
+
+
+def test_bond_broken_in_shear_while_pressed_then_carries_no_tension():
+    """Pressed together (normal amplitude 0.9 T of compression) and sheared at 1.5 S: the bond
+    breaks in shear during the compression; the rebound is an ordinary contact (e = 1): no
+    tension at any step after the break, the contact ends at zero overlap and the spheres leave
+    with their normal speed (elastic normal spring: 1e-3)."""
+    an = -0.9 * T
+    sim, h = _combined(an, 1.5 * S)
+    last = np.flatnonzero(h[:, 5] == 1)[-1]
+    assert sim.bonds_broken == 1 and h[last, 3] > 0.0          # broke while overlapping
+    after = h[last + 1:]
+    assert np.all(after[:, 1] <= 1e-12), after[:, 1].max()     # never pulls
+    apart = after[after[:, 3] < 0.0]
+    assert len(apart) and np.all(np.abs(apart[:, 1:3]) < 1e-12)  # no force once apart
+    i, j = _by_id(sim, 0), _by_id(sim, 1)
+    d = sim.pos[i] - sim.pos[j]
+    vn = float((sim.vel[i] - sim.vel[j]) @ d / np.linalg.norm(d))
+    assert vn == pytest.approx(abs(an) / math.sqrt(M_EFF * KN), rel=1e-3)

@@ -24,8 +24,25 @@ from test_bin_fill import _card, _spec
 CFG = dict(depth_m=0.02, drag_m=0.05, insert_speed_m_s=0.2, drag_speed_m_s=0.2,
            retract_speed_m_s=0.2, hold_s=0.03,
            clearance_m=0.015)
-#: measured Albert constant eta = F / (rho_b g d h^2) must lie in this order-of-magnitude band
-ETA_BAND = (1.0, 50.0)
+
+
+def passive_coefficient(phi_deg: float) -> float:
+    """Rankine passive earth-pressure coefficient K_p = (1 + sin phi) / (1 - sin phi)."""
+    s = math.sin(math.radians(phi_deg))
+    return (1.0 + s) / (1.0 - s)
+
+
+# Albert constant eta = F / (rho_b g d h^2) of a rod of diameter d dragged at depth h (Albert et
+# al., PRL 1999: F ~ rho g d h^2). Earth pressure gives eta from the friction angle phi
+# (../shared/reference/regolith_and_laws.md): Broms (1964), the ultimate lateral reaction of a pile
+# in sand p_u = 3 K_p gamma z d, integrated over the depth: eta = 1.5 K_p; Rankine, a plane wall
+# without the 3-D wedge: eta = 0.5 K_p.
+#: any granular bed (phi 20-50 deg): from Rankine at 20 deg (1.02) to Broms at 50 deg (11.3)
+ETA_BAND = (0.5 * passive_coefficient(20.0), 1.5 * passive_coefficient(50.0))
+#: this bed, spheres with mu = 0.5 and no rolling resistance: DEM studies of such spheres report
+#: friction angles of about 20-25 deg at the critical state and at most ~30-35 deg at peak in dense
+#: packings (e.g. Thornton 2000, Geotechnique 50), so Broms at 20-35 deg: 3.06-5.54
+ETA_BROMS_BED = (1.5 * passive_coefficient(20.0), 1.5 * passive_coefficient(35.0))
 
 
 @pytest.fixture(scope="module")
@@ -169,21 +186,40 @@ def test_static_plate_force_equals_weight():
     assert abs(fz + weight) < 0.01 * weight, (fz, weight)
 
 
-def test_single_rod_drag_albert_scaling(bed, tmp_path):
-    """Cohesionless bed (bonds off), slow-ish drag of one vertical rod at depth h: the mean
-    holding force over the second half of the drag ~ eta rho_b g d h^2 with eta O(1-10)."""
+@pytest.fixture(scope="module")
+def single_rod_eta(bed, tmp_path_factory):
+    """Cohesionless bed (bonds off), drag of one vertical rod (d 6.5 mm) at h = 2 cm, 0.1 m/s:
+    the mean holding force over the second half of the drag over rho_b g d h^2."""
+    out = tmp_path_factory.mktemp("rod")
     card = _card().with_values(bond_tensile_N=0.0, bond_shear_N=0.0)
     cfg = AnchorConfig(**{**CFG, "drag_speed_m_s": 0.1})
-    s = run_anchor(str(tmp_path), bed, card=card, tool="single_rod", cfg=cfg, threads=1,
+    s = run_anchor(str(out), bed, card=card, tool="single_rod", cfg=cfg, threads=1,
                    progress=False, plots=False)
-    f = pd.read_csv(tmp_path / "forces.csv")
+    f = pd.read_csv(out / "forces.csv")
     drag = f[(f.phase == "drag") & (f.drag_distance_m > 0.5 * CFG["drag_m"])]
     from dem.trials.fill import load_bed
     b = load_bed(bed)
     rho_b = 1000.0 * np.sum(4 / 3 * np.pi * b.rad**3) / (b.length * b.width * s["surface_z_m"])
     eta = drag.holding_N.mean() / (rho_b * 9.81 * 0.0065 * CFG["depth_m"] ** 2)
     print(f"Albert constant eta = {eta:.3g} (rho_b {rho_b:.0f} kg/m3)")
-    assert ETA_BAND[0] < eta < ETA_BAND[1], eta
+    return eta
+
+
+def test_single_rod_drag_albert_scaling(single_rod_eta):
+    """eta within the earth-pressure envelope of any granular bed, Rankine at phi = 20 deg to
+    Broms at 50 deg: 1.02-11.3 (was 1-50). Measured 7.0 on this bed (fill seed 2; rho_b 508
+    kg/m3; one realisation, 2026-12-18)."""
+    assert ETA_BAND[0] < single_rod_eta < ETA_BAND[1], single_rod_eta
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "issue 25, reported to the lead: eta = 7.0 exceeds Broms' 1.5 K_p at phi = 35 deg (5.54), "
+    "the most this bed of mu = 0.5 spheres without rolling resistance should show; suspected: the "
+    "5 cm wide bin (walls 2.5 cm from the rod) confines the passive wedge, and the 0.1 m/s drag "
+    "adds inertia; not yet separated from an engine cause"))
+def test_single_rod_drag_within_broms_for_the_beds_friction_angle(single_rod_eta):
+    """Broms with this bed's friction angle (20-35 deg): eta in 3.06-5.54."""
+    assert ETA_BROMS_BED[0] < single_rod_eta < ETA_BROMS_BED[1], single_rod_eta
 
 
 def test_zone_run_agrees_with_the_whole_bed_and_a_tight_one_does_not(bed, three_rod_run, tmp_path):

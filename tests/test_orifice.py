@@ -38,8 +38,8 @@ def test_round_hole_floor_tiles_the_box():
 
 
 # test scale: r 4.5-5.5 mm in a 12 x 12 cm box, fill 8 and 11 cm (~ 1200-1600 particles), one
-# settled column shared by all runs (measured: D 4.5 cm 0.19 kg/s; D 6 cm 0.581 / 0.578 kg/s at
-# fill 8 / 11 cm)
+# settled column shared by all runs (measured 2026-12-18: D 4.5 cm 0.2131 kg/s; D 6 cm 0.5369 /
+# 0.5662 kg/s at fill 8 / 11 cm)
 BOX = 0.06
 
 
@@ -57,12 +57,33 @@ def small_runs(column):
     return {(D, H): _small(column, D, H) for D, H in ((0.045, 0.08), (0.06, 0.08), (0.06, 0.11))}
 
 
+#: Beverloo (Beverloo, Leniger & van de Velde 1961; Nedderman 1992; ../shared/reference/
+#: regolith_and_laws.md): W = C rho_b sqrt(g) (D - k d)^(5/2), k = 1.4-1.6. The ratio of two
+#: openings does not depend on C (nor on the square's 4/pi area factor): with d = 1.0 cm,
+#: W(6 cm) / W(4.5 cm) = ((6 - k) / (4.5 - k))^(5/2) = 2.68 (k 1.4) to 2.84 (k 1.6). Widened by
+#: +-10 %: twice the run-to-run spread of one rate (the same D at fill 8 and 11 cm, which Beverloo
+#: says flow alike, differed by 5.3 % and 5.0 % on column seeds 0 and 1). Measured 2.52 / 2.63
+#: (seeds 0 / 1, 2026-12-18; the study's 14 cm box gave 0.5742 / 0.2114 = 2.72). This box is
+#: smaller than Beverloo asks (side 2 D at 6 cm, < 2.5 D; fill 1.3 D): the low side is expected.
+BEVERLOO_K = (1.4, 1.6)
+RATIO_BAND = (((0.06 - BEVERLOO_K[0] * 0.01) / (0.045 - BEVERLOO_K[0] * 0.01)) ** 2.5 / 1.1,
+              ((0.06 - BEVERLOO_K[1] * 0.01) / (0.045 - BEVERLOO_K[1] * 0.01)) ** 2.5 * 1.1)
+#: poured spheres pack between random loose (0.555, Onoda & Liniger 1990) and random close (0.64,
+#: Scott & Kilgour 1969); in a box of side L = 12 d the layer d/2 thick along the 4 walls is about
+#: half empty (wall effect), a factor 1 - d/L = 0.917: phi 0.509-0.587, rho_b 509-587 kg/m3 for
+#: 1000 kg/m3 grains (the slab 2 d clear of floor and surface). Measured 536.6-544.2 (6 runs).
+BULK_BAND = (1000.0 * 0.555 * (1 - 1 / 12), 1000.0 * 0.64 * (1 - 1 / 12))
+
+
 def test_rate_grows_with_orifice(small_runs):
+    """Beverloo's ratio of the 6 and 4.5 cm rates (RATIO_BAND, 2.44-3.12; was > 1.5) and the
+    bulk density of poured spheres (BULK_BAND, 509-587 kg/m3; was 300-700)."""
     a, b = small_runs[(0.045, 0.08)], small_runs[(0.06, 0.08)]
     assert a["mass_flow_rate_kg_s"] > 0
-    assert b["mass_flow_rate_kg_s"] > 1.5 * a["mass_flow_rate_kg_s"]   # Beverloo: x ~2.1
+    ratio = b["mass_flow_rate_kg_s"] / a["mass_flow_rate_kg_s"]
+    assert RATIO_BAND[0] < ratio < RATIO_BAND[1], (ratio, RATIO_BAND)
     for r in small_runs.values():
-        assert 300 < r["bulk_density_kg_m3"] < 700     # 1000 kg/m3 solid, packed ~0.5-0.65
+        assert BULK_BAND[0] < r["bulk_density_kg_m3"] < BULK_BAND[1], r["bulk_density_kg_m3"]
 
 
 def test_rate_does_not_depend_on_fill_height(small_runs):

@@ -2,7 +2,7 @@
 
 The test card keeps the seed card's contact law but uses larger radii (fine 2-3 mm, coarse 3-4
 mm) so the time step is ~2.8x the seed card's and a 12 x 5 cm bin needs only 1,300 particles,
-and no rolling resistance, so the packing fraction PHI below (poured frictional spheres) applies
+and no rolling resistance, so the packing fraction PHI_BULK below (poured frictional spheres) applies
 (rolling resistance 0.3, the default card's, packs looser: about 0.44 in this bin).
 """
 from __future__ import annotations
@@ -16,10 +16,18 @@ import pytest
 from dem.trials.fill import FillSpec, load_bed, run_fill, spec_for_scale, surface_height
 from dem.io.card import card_from_dict, load_card
 
-#: packing fraction assumed for the expected surface height (poured frictional spheres in a
-#: small bin, surface = mean of column tops): bulk density = PHI x solid density
-PHI = 0.55
-HEIGHT_TOL = 0.12  # relative
+#: solid fraction of poured spheres away from walls: random loose (0.555, Onoda & Liniger 1990)
+#: to random close (0.64, Scott & Kilgour 1969)
+PHI_BULK = (0.555, 0.64)
+
+
+def wall_factor(length, width, height, d_side, d_floor, d_top):
+    """Fraction of the bulk packing left in a small bin whose surface is the mean of the column
+    tops: along each wall, the floor and the surface a layer d/2 thick is about half empty (the
+    first layer of spheres against a flat boundary; the wall effect on the mean voidage of
+    beds with few diameters across, e.g. de Klerk 2003, AIChE J. 49)."""
+    side = 1.0 - 0.5 * d_side * (1.0 / length + 1.0 / width)
+    return side * (1.0 - d_floor / (4.0 * height)) * (1.0 - d_top / (4.0 * height))
 
 
 def _card():
@@ -46,12 +54,17 @@ def filled(tmp_path_factory):
 
 
 def test_surface_height_matches_mass_over_bulk_density(filled):
+    """The solid fraction under the surface, mass / (rho_s L W h), lies in the poured-sphere
+    band 0.555-0.64 times the bin's wall factor (d 6 mm along the walls, 7 mm coarse on the
+    floor, 5 mm fine at the top, h 4 cm: 0.848, so 0.47-0.54; was PHI 0.55 +- 12 % in height,
+    i.e. 0.49-0.63). Measured 0.512 / 0.503 (fill seeds 3 / 4, 2026-12-18)."""
     out, summary = filled
     bed = load_bed(out, _card())
     mass = np.sum(1000.0 * 4.0 / 3.0 * np.pi * bed.rad**3)
-    expected = mass / (PHI * 1000.0 * bed.length * bed.width)
     h = surface_height(bed.pos, bed.rad, bed.length, bed.width)
-    assert abs(h - expected) / expected < HEIGHT_TOL, (h, expected)
+    phi = mass / (1000.0 * bed.length * bed.width * h)
+    f = wall_factor(bed.length, bed.width, h, 0.006, 0.007, 0.005)
+    assert PHI_BULK[0] * f < phi < PHI_BULK[1] * f, (phi, f)
     assert summary["particles"] + summary["removed_above_rim"] == 1300
 
 

@@ -320,14 +320,34 @@ def test_rough_floor_heap_is_steeper_than_on_the_plane(cache):
     assert rough.mass_flow_rate_kg_s == pytest.approx(flat.mass_flow_rate_kg_s, rel=0.15)
 
 
+#: Beverloo with the literature's constants (Beverloo, Leniger & van de Velde 1961; Nedderman 1992;
+#: ../shared/reference/regolith_and_laws.md), not constants fitted to this engine: C 0.55-0.65,
+#: k 1.4-1.6 for a circle; a square of side D (hydraulic diameter D) has 4/pi the circle's area.
+#: Bulk solid fraction 0.44 (this card packs that loose with rolling resistance 0.3:
+#: tests/test_bin_fill.py) to 0.64 (random close). A hopper flows faster than a flat-bottomed bin
+#: of the same outlet (Rose & Tanaka's hopper factor, Nedderman 1992 ch. 10; about 1-1.5 for
+#: walls 30 deg from the vertical), and the seed card's bonds (2e-4 N) and rolling resistance
+#: are outside Beverloo's cohesionless spheres: the band is as wide as the literature allows.
+BEVERLOO_C, BEVERLOO_K, BULK_PHI, HOPPER_FACTOR = (0.55, 0.65), (1.4, 1.6), (0.44, 0.64), (1.0, 1.5)
+
+
+def beverloo_square_band(side_m, d_m, solid_kg_m3=1000.0):
+    """(low, high) kg/s of W = 4/pi C rho_b sqrt(g) (D - k d)^(5/2) x hopper factor."""
+    lo = (4 / math.pi * BEVERLOO_C[0] * BULK_PHI[0] * solid_kg_m3 * math.sqrt(9.81)
+          * (side_m - BEVERLOO_K[1] * d_m) ** 2.5 * HOPPER_FACTOR[0])
+    hi = (4 / math.pi * BEVERLOO_C[1] * BULK_PHI[1] * solid_kg_m3 * math.sqrt(9.81)
+          * (side_m - BEVERLOO_K[0] * d_m) ** 2.5 * HOPPER_FACTOR[1])
+    return lo, hi
+
+
 @pytest.mark.slow
 def test_paper_scale_rough_floor_heap_and_beverloo_rate(tmp_path):
     """Paper scale, 3.2 cm, seed 0 (about 2-5 min): on the glued grains the heap stands at
-    20-35 deg (measured: see the study) while the rate stays near Beverloo with the fitted
-    constants of studies/beverloo (C 0.73, k 1.38, rho_b 548 kg/m3, d 3.5 mm: 0.153 kg/s)."""
+    20-35 deg (measured: see the study) while the rate lies in the literature's Beverloo band
+    for the square outlet (d = 3.5 mm: 0.109-0.301 kg/s; was 0.153 kg/s +- 20 % from constants
+    fitted to this engine's own orifice runs, C 0.73, k 1.38, rho_b 548 kg/m3)."""
     r = run_hopper_trial(load_card(None), 0.032, "paper", seed=0, floor="rough")
     assert r.flowed and r.discharged_fraction > 0.9
     assert 20.0 <= r.repose_angle_deg <= 35.0
-    d = 3.5e-3
-    w = 0.73 * 548.0 * math.sqrt(9.81) * (0.032 - 1.38 * d) ** 2.5
-    assert r.mass_flow_rate_kg_s == pytest.approx(w, rel=0.2)
+    lo, hi = beverloo_square_band(0.032, 3.5e-3)
+    assert lo < r.mass_flow_rate_kg_s < hi, (r.mass_flow_rate_kg_s, lo, hi)

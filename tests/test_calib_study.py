@@ -225,7 +225,11 @@ def test_report_in_headless_browser(tmp_path):
 
 @pytest.mark.parametrize("sampler", ["cmaes", "random"])
 def test_other_samplers(tmp_path, sampler):
-    pytest.importorskip("cmaes") if sampler == "cmaes" else None
+    if sampler == "cmaes":
+        try:
+            import cmaes  # noqa: F401  (a declared dependency: under CI its absence fails)
+        except ImportError:
+            require_service("cmaes is not installed (pip install -e .)")
     r = calib(["fit", *TGT, "--storage", str(tmp_path / "s.db"), "--study", "s", "--trials", "6",
                "--scale", "quick", "--sampler", sampler], tmp_path, analytic=True)
     assert r.returncode == 0, r.stderr

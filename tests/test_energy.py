@@ -104,12 +104,13 @@ def test_elastic_many_bodies_balance_kinetic_and_spring_energy(mu):
 
 def test_dissipative_laws_never_gain_energy():
     """Same cluster, e = 0.5, mu = 0.3, mu_r = 0.05 (dashpot, Coulomb slip, rolling cap): the
-    energy (kinetic + springs) never increases from one step to the next beyond 1e-4 E0 (the
-    integration's swing) and ends well below E0."""
+    energy (kinetic + springs) never increases from one step to the next beyond 1e-9 E0
+    (measured: largest step-to-step rise 2.2e-16 E0, i.e. rounding) and ends well below E0
+    (measured 0.073 E0 after 288 contacts)."""
     sim = cluster(0.5, 0.3, 0.05, side=4)
     e0, rows, formed = run_energy(sim, 8000)
     total = np.r_[e0, rows[:, :4].sum(axis=1)]
     assert formed > 100, formed
     rise = np.max(np.diff(total)) / e0
-    assert rise < 1e-4, rise
+    assert rise < 1e-9, rise
     assert total[-1] < 0.8 * e0

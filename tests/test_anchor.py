@@ -209,15 +209,17 @@ def test_single_rod_drag_albert_scaling(single_rod_eta):
     """eta within the earth-pressure envelope of any granular bed, Rankine at phi = 20 deg to
     Broms at 50 deg: 1.02-11.3 (was 1-50). Measured 7.0 on this bed (fill seed 2; rho_b 508
     kg/m3; one realisation, 2026-12-18); 6.6 with the drag at 0.05 m/s (quasi-static: speed
-    matters by ~5 %)."""
+    matters by ~5 %); 7.9 in a bin twice as wide (10 cm, 2,600 grains, fill seed 2)."""
     assert ETA_BAND[0] < single_rod_eta < ETA_BAND[1], single_rod_eta
 
 
 @pytest.mark.xfail(strict=True, reason=(
     "issue 25, reported to the lead: eta = 7.0 exceeds Broms' 1.5 K_p at phi = 35 deg (5.54), "
     "the most this bed of mu = 0.5 spheres without rolling resistance should show; suspected: the "
-    "5 cm wide bin (walls 2.5 cm from the rod) confines the passive wedge; not inertia (at 0.05 m/s "
-    "eta = 6.6); not yet separated from an engine cause"))
+    "not the drag speed (0.05 m/s: eta 6.6) nor the 5 cm bin's side walls (a 10 cm wide bin, fill "
+    "seed 2: eta 7.9); open: the bed's friction angle is not measured in this engine (7-8 means "
+    "phi ~ 41-43 deg), the rod (6.5 mm) is no wider than the coarse grains (6-8 mm) at its tip, "
+    "or an engine cause"))
 def test_single_rod_drag_within_broms_for_the_beds_friction_angle(single_rod_eta):
     """Broms with this bed's friction angle (20-35 deg): eta in 3.06-5.54."""
     assert ETA_BROMS_BED[0] < single_rod_eta < ETA_BROMS_BED[1], single_rod_eta

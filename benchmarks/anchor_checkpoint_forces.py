@@ -17,7 +17,7 @@ import sys
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from dem.trials.anchor import AnchorConfig, force_frame, plan_motion, summarize  # noqa: E402
-from dem.trials.fill import load_bed  # noqa: E402
+from dem.trials.bed import load_bed  # noqa: E402
 from dem.io.checkpoint import load_checkpoint # noqa: E402
 from dem.util.files import write_csv # noqa: E402
 

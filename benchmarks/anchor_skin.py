@@ -28,7 +28,7 @@ from dem.io.checkpoint import load_checkpoint # noqa: E402
 def _one(ckpt: str, factor: float, steps: int, threads: int) -> dict:
     sim = load_checkpoint(ckpt)
     sim.threads = threads
-    sim._skin_request = factor * float(sim.rad.max())
+    sim.set_skin(factor * float(sim.rad.max()))
     sim.prepare()
     sim.run(steps=100)
     r0 = sim.rebuilds

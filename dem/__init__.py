@@ -3,7 +3,7 @@
 Public API::
 
     from dem import Simulation, Material, ContactLaw, PrescribedMotion, geometry, psd
-    from dem import load_card, run_hopper_trial, FillSpec, run_fill, run_anchor
+    from dem import load_card, run_hopper_trial, HopperConfig, FillSpec, run_fill, run_anchor
 
 Layers, each importing only those below it:
 
@@ -79,9 +79,10 @@ _PUBLIC = {
     "Card": "dem.io.card",
     "load_tool_spec": "dem.io.tool_spec",
     "run_hopper_trial": "dem.trials.hopper",
+    "HopperConfig": "dem.trials.hopper",
     "FillSpec": "dem.trials.fill",
     "run_fill": "dem.trials.fill",
-    "load_bed": "dem.trials.fill",
+    "load_bed": "dem.trials.bed",
     "run_anchor": "dem.trials.anchor",
     "AnchorConfig": "dem.trials.anchor",
 }
@@ -108,5 +109,6 @@ def __dir__():
 
 
 __all__ = ["Simulation", "Material", "ContactLaw", "PrescribedMotion", "SimulationError",
-           "geometry", "psd", "load_card", "run_hopper_trial", "FillSpec", "run_fill", "run_anchor"]
+           "geometry", "psd", "load_card", "run_hopper_trial", "HopperConfig", "FillSpec", "run_fill",
+           "run_anchor"]
 __version__ = "0.1.0"

@@ -65,7 +65,7 @@ def test_positions_only_bed_warns_and_loses_its_bonds_faster(bed, three_rod_run,
     break faster at the start (the contacts slip to rebuild their friction springs)."""
     import dataclasses
 
-    from dem.trials.fill import load_bed
+    from dem.trials.bed import load_bed
 
     _, full, f_full = three_rod_run
     msgs = []
@@ -178,7 +178,7 @@ def test_single_rod_drag_albert_scaling(bed, tmp_path):
                    progress=False, plots=False)
     f = pd.read_csv(tmp_path / "forces.csv")
     drag = f[(f.phase == "drag") & (f.drag_distance_m > 0.5 * CFG["drag_m"])]
-    from dem.trials.fill import load_bed
+    from dem.trials.bed import load_bed
     b = load_bed(bed)
     rho_b = 1000.0 * np.sum(4 / 3 * np.pi * b.rad**3) / (b.length * b.width * s["surface_z_m"])
     eta = drag.holding_N.mean() / (rho_b * 9.81 * 0.0065 * CFG["depth_m"] ** 2)

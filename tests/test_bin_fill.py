@@ -13,7 +13,8 @@ import os
 import numpy as np
 import pytest
 
-from dem.trials.fill import FillSpec, load_bed, run_fill, spec_for_scale, surface_height
+from dem.trials.bed import load_bed, surface_height
+from dem.trials.fill import FillSpec, run_fill, spec_for_scale
 from dem.io.card import card_from_dict, load_card
 
 #: packing fraction assumed for the expected surface height (poured frictional spheres in a
@@ -171,7 +172,7 @@ def test_bed_contact_state_continues_the_settled_state(filled):
     half-step velocities of velocity Verlet, a 1 % difference in these small net forces)."""
     import dataclasses
 
-    from dem.trials.fill import Bed, build_bed_simulation, contact_state_of
+    from dem.trials.bed import Bed, build_bed_simulation, contact_state_of
 
     out, _ = filled
     bed = load_bed(out)
@@ -190,7 +191,7 @@ def test_bed_contact_state_continues_the_settled_state(filled):
     second.ids = first.ids[order][second.ids]
     positions_only, _, _ = build_bed_simulation(dataclasses.replace(mid, contacts=None), card, threads=1)
     positions_only.ids = first.ids[order][positions_only.ids]
-    first._forces_valid = False
+    first.invalidate_forces()
     for s in (first, second, positions_only):
         s.run(steps=1)
     assert _max_rel_force_error(first, second) < 1e-9
@@ -200,7 +201,7 @@ def test_bed_contact_state_continues_the_settled_state(filled):
 def test_positions_only_bed_of_format_1_still_loads(filled, tmp_path):
     """Beds written before the contact state (format dem-bed-1) load, with ``contacts = None``,
     and a run from them restores nothing."""
-    from dem.trials.fill import build_bed_simulation
+    from dem.trials.bed import build_bed_simulation
 
     bed = load_bed(filled[0])
     old = tmp_path / "old.npz"

@@ -92,10 +92,10 @@ def test_engine_bits_are_pinned(model):
 
 def test_hopper_trial_bits_are_pinned(tmp_path):
     from dem.io.card import load_card
-    from dem.trials.hopper import run_hopper_trial
+    from dem.trials.hopper import HopperConfig, run_hopper_trial
 
-    r = run_hopper_trial(load_card(None), 0.05, "quick", seed=0, threads=2,
-                         cache=str(tmp_path), max_s=1.0)
+    r = run_hopper_trial(load_card(None), HopperConfig(opening_m=0.05, scale="quick", seed=0,
+                                                       threads=2, cache=str(tmp_path), max_s=1.0))
     d = r.to_dict()
     timing = {"wall_s", "fill_wall_s", "cache_hit"}
     nums = [float(d[k]) for k in sorted(d)

@@ -15,8 +15,10 @@ import pytest
 
 from dem.io.card import load_card
 from dem import geometry as geo
-from dem.trials.hopper import (QUICK_RADIUS_FACTOR, HopperGeometry, add_rough_floor, check_outlet_z,
-                        flow_rate_fit, geometric_repose_angle, run_hopper_trial)
+from dem.trials.common import QUICK_RADIUS_FACTOR
+from dem.trials.hopper import HopperConfig, flow_rate_fit, run_hopper_trial
+from dem.trials.hopper_geometry import HopperGeometry, add_rough_floor, check_outlet_z
+from dem.trials.repose import geometric_repose_angle
 from dem.engine.simulation import Simulation
 
 RESULT_KEYS = {"flowed", "opening_m", "discharged_mass_kg", "total_mass_kg", "mass_flow_rate_kg_s",
@@ -83,10 +85,14 @@ def cache(tmp_path_factory):
     return os.path.join(str(tmp_path_factory.mktemp("regolith_cache")), "hopper")
 
 
+def _quick(opening_m, cache, seed=0, **more) -> HopperConfig:
+    """The quick-scale trial of ``opening_m`` (m) on one thread with the test's fill cache."""
+    return HopperConfig(opening_m=opening_m, scale="quick", seed=seed, threads=1, cache=cache, **more)
+
+
 @pytest.fixture(scope="module")
 def wide(cache):
-    return run_hopper_trial(load_card(None), 0.05, "quick", seed=0, threads=1, cache=cache,
-                            keep_sim=True, max_s=1.5)
+    return run_hopper_trial(load_card(None), _quick(0.05, cache, keep_sim=True, max_s=1.5))
 
 
 def test_wide_opening_flows_and_conserves_mass(wide):
@@ -105,7 +111,7 @@ def test_wide_opening_flows_and_conserves_mass(wide):
 
 def test_narrow_opening_with_strong_bonds_does_not_flow(cache):
     card = load_card(None).with_values(bond_tensile_N=0.2, bond_shear_N=0.2)
-    r = run_hopper_trial(card, 0.013, "quick", seed=0, threads=1, cache=cache)
+    r = run_hopper_trial(card, _quick(0.013, cache))
     assert not r.flowed
     assert r.stop_reason == "no_flow"
     assert r.simulated_s < 0.5          # stopped early
@@ -133,8 +139,7 @@ MAX_LOST_FRACTION = 0.05
 
 @pytest.fixture(scope="module", params=[0, 1])
 def pile(request, cache):
-    return run_hopper_trial(load_card(None), PILE_OPENING_M, "quick", seed=request.param,
-                            threads=1, cache=cache)
+    return run_hopper_trial(load_card(None), _quick(PILE_OPENING_M, cache, seed=request.param))
 
 
 def _mean_diameter(card) -> float:
@@ -174,7 +179,7 @@ def test_without_rolling_resistance_no_pile_stands(cache):
     d["wall"]["rolling_friction"] = 0.0
     from dem.io.card import card_from_dict
     card = card_from_dict(d)
-    r = run_hopper_trial(card, PILE_OPENING_M, "quick", seed=0, threads=1, cache=cache)
+    r = run_hopper_trial(card, _quick(PILE_OPENING_M, cache))
     assert r.flowed
     assert not _pile_ok(r, card)
     assert r.lost_particles > 0.5 * r.particles
@@ -182,7 +187,7 @@ def test_without_rolling_resistance_no_pile_stands(cache):
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_default_card_1p3cm_does_not_flow(cache, seed):
-    r = run_hopper_trial(load_card(None), 0.013, "quick", seed=seed, threads=1, cache=cache)
+    r = run_hopper_trial(load_card(None), _quick(0.013, cache, seed=seed))
     assert not r.flowed
     assert r.stop_reason == "no_flow"
     assert r.discharged_fraction < 0.02
@@ -190,7 +195,7 @@ def test_default_card_1p3cm_does_not_flow(cache, seed):
 
 def test_cache_hit_reproduces_uncached(cache, wide):
     card = load_card(None)
-    hit = run_hopper_trial(card, 0.05, "quick", seed=0, threads=1, cache=cache, max_s=1.5)
+    hit = run_hopper_trial(card, _quick(0.05, cache, max_s=1.5))
     assert hit.cache_hit and not wide.cache_hit
     a, b = wide.to_dict(), hit.to_dict()
     for k in ("wall_s", "fill_wall_s", "cache_hit"):
@@ -299,7 +304,7 @@ def test_outlet_height_option():
         with pytest.raises(ValueError, match="outlet_z_m"):
             check_outlet_z(bad)
     with pytest.raises(ValueError, match="floor"):
-        run_hopper_trial(load_card(None), 0.04, "quick", floor="bumpy")
+        run_hopper_trial(load_card(None), HopperConfig(opening_m=0.04, scale="quick", floor="bumpy"))
 
 
 ROUGH_GAIN_DEG = 4.0
@@ -310,9 +315,8 @@ def test_rough_floor_heap_is_steeper_than_on_the_plane(cache):
     the base spreading; measured 3.3 deg on the plane, 11.6 deg on the glued grains (seed 1:
     2.2 and 7.6), the same discharge rate."""
     card = load_card(None)
-    flat = run_hopper_trial(card, PILE_OPENING_M, "quick", seed=0, threads=1, cache=cache)
-    rough = run_hopper_trial(card, PILE_OPENING_M, "quick", seed=0, threads=1, cache=cache,
-                             floor="rough")
+    flat = run_hopper_trial(card, _quick(PILE_OPENING_M, cache))
+    rough = run_hopper_trial(card, _quick(PILE_OPENING_M, cache, floor="rough"))
     assert rough.flowed and rough.discharged_fraction > 0.9
     assert rough.lost_particles == 0
     assert rough.repose_angle_deg > flat.repose_angle_deg + ROUGH_GAIN_DEG, (
@@ -325,7 +329,8 @@ def test_paper_scale_rough_floor_heap_and_beverloo_rate(tmp_path):
     """Paper scale, 3.2 cm, seed 0 (about 2-5 min): on the glued grains the heap stands at
     20-35 deg (measured: see the study) while the rate stays near Beverloo with the fitted
     constants of studies/beverloo (C 0.73, k 1.38, rho_b 548 kg/m3, d 3.5 mm: 0.153 kg/s)."""
-    r = run_hopper_trial(load_card(None), 0.032, "paper", seed=0, floor="rough")
+    r = run_hopper_trial(load_card(None), HopperConfig(opening_m=0.032, scale="paper", seed=0,
+                                                       floor="rough"))
     assert r.flowed and r.discharged_fraction > 0.9
     assert 20.0 <= r.repose_angle_deg <= 35.0
     d = 3.5e-3

@@ -12,7 +12,8 @@ import sys
 import numpy as np
 import pytest
 
-from dem.trials.orifice import floor_with_round_hole, floor_with_square_hole, run_orifice, settle_column
+from dem.trials.orifice import (Grains, OrificeConfig, floor_with_round_hole, floor_with_square_hole,
+                                run_orifice, settle_column)
 
 
 def _area_tris(t):
@@ -45,11 +46,11 @@ BOX = 0.06
 
 @pytest.fixture(scope="module")
 def column():
-    return settle_column(BOX, 0.11, 0.0045, 0.0055, threads=1)
+    return settle_column(BOX, 0.11, Grains(r_min_m=0.0045, r_max_m=0.0055), threads=1)
 
 
 def _small(column, D, H, shape="square"):
-    return run_orifice(D, shape, H, box_half_m=BOX, threads=1, max_s=1.5, column=column)
+    return run_orifice(OrificeConfig(D, shape, H, box_half_m=BOX, threads=1, max_s=1.5), column=column)
 
 
 @pytest.fixture(scope="module")

@@ -2,7 +2,7 @@
 
 :func:`simulate` runs, for one parameter set (a card),
 
-1. the hopper trial at the flow opening (``dem.hopper.run_hopper_trial``); if it does not flow
+1. the hopper trial at the flow opening (``dem.trials.hopper.run_hopper_trial``); if it does not flow
    and ``flow_votes`` > 1, more fills until a majority of ``flow_votes`` agrees (near the
    threshold a fill of a few hundred grains jams by chance); if the majority does not flow, the outcome is
    decided and nothing else runs (early stop: the hopper itself stops at 0.4 s when nothing
@@ -65,7 +65,7 @@ class SimConfig:
 
 def camera_for(video: str | None, opening_m: float, image_size=(640, 480)) -> dict:
     """Camera (as a dict) of the simulated frames: the video's (sidecar) when it has one, else
-    the hopper film's default side view (``dem.trials.hopper.make_recorder`` framing)."""
+    the hopper film's default side view (``dem.trials.hopper_output.make_recorder`` framing)."""
     if video:
         side = os.fspath(video) + ".json"
         if os.path.exists(side):
@@ -76,7 +76,7 @@ def camera_for(video: str | None, opening_m: float, image_size=(640, 480)) -> di
                 return cam
             except (OSError, ValueError, KeyError):
                 pass
-    from dem.trials.hopper import HopperGeometry
+    from dem.trials.hopper_geometry import HopperGeometry
     from dem.render.render import Camera
 
     g = HopperGeometry(opening_m)
@@ -127,11 +127,12 @@ def _fin(v):
 
 
 def _one_seed(card, targets, cfg: SimConfig, seed: int, frame_path: str | None, times: dict):
-    from dem.trials.hopper import run_hopper_trial
+    from dem.trials.hopper import HopperConfig, run_hopper_trial
     from dem.render.render import render_simulation
 
-    r = run_hopper_trial(card, opening_m=targets.opening_m, scale=cfg.scale, seed=seed, keep_sim=True,
-                         max_s=cfg.max_s, noflow_check_s=cfg.noflow_check_s, threads=idle_threads())
+    r = run_hopper_trial(card, HopperConfig(
+        opening_m=targets.opening_m, scale=cfg.scale, seed=seed, keep_sim=True, max_s=cfg.max_s,
+        noflow_check_s=cfg.noflow_check_s, threads=idle_threads()))
     times["fill_s"] += r.fill_wall_s
     times["flow_run_s"] += r.wall_s - r.fill_wall_s
     sim = r.final_sim
@@ -163,11 +164,11 @@ def _one_seed(card, targets, cfg: SimConfig, seed: int, frame_path: str | None, 
 
 
 def _noflow(card, targets, cfg, seed, times):
-    from dem.trials.hopper import run_hopper_trial
+    from dem.trials.hopper import HopperConfig, run_hopper_trial
 
-    r = run_hopper_trial(card, opening_m=targets.no_flow_opening_m, scale=cfg.scale, seed=seed,
-                         max_s=cfg.noflow_check_s + 0.05, noflow_check_s=cfg.noflow_check_s,
-                         threads=idle_threads())
+    r = run_hopper_trial(card, HopperConfig(
+        opening_m=targets.no_flow_opening_m, scale=cfg.scale, seed=seed,
+        max_s=cfg.noflow_check_s + 0.05, noflow_check_s=cfg.noflow_check_s, threads=idle_threads()))
     times["fill_s"] += r.fill_wall_s
     times["noflow_run_s"] += r.wall_s - r.fill_wall_s
     return {"noflow_flowed": r.stop_reason != "no_flow", "noflow_discharged_fraction": float(r.discharged_fraction),

@@ -75,29 +75,28 @@ def _add_hopper(sub):
 
 
 def _cmd_hopper(args) -> int:
-    import math
     from dem.io.card import load_card
-    from dem.trials.hopper import FLOORS, OUTLET_Z_M, SCALES, check_opening, check_outlet_z, run_hopper_trial
+    from dem.trials.common import check_choice, check_scale
+    from dem.trials.hopper import HopperConfig, run_hopper_trial
+    from dem.trials.hopper_geometry import FLOORS, OUTLET_Z_M, check_opening, check_outlet_z
+    from dem.trials.hopper_output import jsonable
     check_opening(args.opening)
-    if args.floor not in FLOORS:
-        raise ValueError(f"--floor must be one of {list(FLOORS)}, got {args.floor!r}")
+    check_choice("--floor", args.floor, FLOORS)
     outlet_z = OUTLET_Z_M if args.outlet_height is None else check_outlet_z(args.outlet_height, "--outlet-height")
-    if args.scale not in SCALES:
-        raise ValueError(f"--scale must be one of {list(SCALES)}, got {args.scale!r}")
+    check_scale(args.scale, "--scale")
     if not (0.0 < args.dt_fraction <= 1.0):
         raise ValueError(f"--dt-fraction must be in (0, 1], got {args.dt_fraction}")
     if not (0.0 <= args.local_damping < 1.0):
         raise ValueError(f"--local-damping must be in [0, 1), got {args.local_damping}")
     card = load_card(args.card)
-    res = run_hopper_trial(card, args.opening, args.scale, args.seed, out=args.out,
-                           video=args.video, progress=args.progress, threads=args.threads,
-                           dt_fraction=args.dt_fraction, use_cache=not args.no_cache,
-                           local_damping=args.local_damping, floor=args.floor,
-                           outlet_z_m=outlet_z)
+    res = run_hopper_trial(card, HopperConfig(
+        opening_m=args.opening, scale=args.scale, seed=args.seed, out=args.out, video=args.video,
+        progress=args.progress, threads=args.threads, dt_fraction=args.dt_fraction,
+        use_cache=not args.no_cache, local_damping=args.local_damping, floor=args.floor,
+        outlet_z_m=outlet_z))
     d = res.to_dict()
     d.pop("thresholds", None)
-    print(json.dumps({k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-                      for k, v in d.items()}, indent=2))
+    print(json.dumps(jsonable(d), indent=2))
     return 0
 
 
@@ -119,12 +118,13 @@ def _add_orifice(sub):
 
 
 def _cmd_orifice(args) -> int:
-    from dem.trials.orifice import run_orifice
+    from dem.trials.orifice import Grains, OrificeConfig, run_orifice
     if not args.max_time > 0:
         raise ValueError(f"--max-time must be > 0 s, got {args.max_time}")
-    res = run_orifice(args.diameter, args.shape, args.fill_height, args.box_half, args.r_min,
-                      args.r_max, friction=args.friction, seed=args.seed, threads=args.threads,
-                      max_s=args.max_time, out=args.out)
+    grains = Grains(r_min_m=args.r_min, r_max_m=args.r_max, friction=args.friction)
+    res = run_orifice(OrificeConfig(args.diameter, args.shape, args.fill_height, args.box_half,
+                                    grains=grains, seed=args.seed, threads=args.threads,
+                                    max_s=args.max_time, out=args.out))
     print(json.dumps(res, indent=2))
     return 0
 

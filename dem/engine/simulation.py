@@ -249,6 +249,17 @@ class Simulation:
             self._dt_request = None if dt is None else require_positive("dt", dt, "s")
         self._ready = False
 
+    def set_skin(self, skin: float | None = None) -> None:
+        """Ask for a Verlet skin (m; None: the default 0.4 x the largest radius). Used when the
+        run (re)starts."""
+        self._skin_request = None if skin is None else require_positive("skin", skin, "m")
+        self._ready = False
+
+    def invalidate_forces(self) -> None:
+        """Forget the forces of the current state (after velocities, spins or contact histories
+        were changed from outside): the next run evaluates them afresh before its first step."""
+        self._forces_valid = False
+
     def reset_clock(self) -> None:
         """Start a new trial from the current state: time, step, records and the removal and
         bond-breakage counters go back to zero (particles, histories and bonds are kept)."""

@@ -51,7 +51,7 @@ import numpy as np
 import pandas as pd
 
 from dem.trials.active_zone import split_zone, tool_footprint
-from dem.trials.fill import Bed, build_bed_simulation, height_map, load_bed
+from dem.trials.bed import Bed, build_bed_simulation, height_map, load_bed
 from dem.io.card import Card, load_card
 from dem.util.files import atomic_open, write_csv, write_text
 from dem.io.checkpoint import load_checkpoint
@@ -279,6 +279,40 @@ def _run_with_checkpoints(sim, total_steps: int, every: int, ckpt: str, recorder
             bar.close()
 
 
+def _surface_after(sim, bed: Bed, zone) -> np.ndarray:
+    """Height map (m) of the bin after the run: the simulated particles and, with an active
+    zone, the bed's particles left out of it."""
+    pos1, rad1 = sim.pos, sim.rad
+    if zone is not None:
+        left_out = ~zone.simulated
+        pos1 = np.concatenate([bed.pos[left_out], pos1])
+        rad1 = np.concatenate([bed.rad[left_out], rad1])
+    return height_map(pos1, rad1, bed.length, bed.width)[0]
+
+
+def _resume_or_start(ckpt: str, bed: Bed, card: Card, spec: ToolSpec, cfg: AnchorConfig, motion,
+                     bounds, threads, video: bool, log):
+    """The simulation from the run's checkpoint ``ckpt`` (ValueError if it is another run's),
+    or at t = 0 when there is none (or with ``video``: a film cannot be resumed)."""
+    identity = _run_identity(bed, card, spec, cfg)
+    if os.path.exists(ckpt) and not video:
+        sim = load_checkpoint(ckpt)
+        if getattr(sim, "anchor_identity", None) != identity:
+            raise ValueError(f"checkpoint {ckpt!r} belongs to another anchor run (bed, card, tool or "
+                             f"configuration differ); delete it or choose another --out")
+        log(f"resuming {ckpt} at t = {sim.time:.4f} s")
+        if threads is not None:
+            sim.threads = threads
+        return sim
+    sim = _new_anchor_sim(bed, card, spec, cfg, motion, bounds[3], threads)
+    sim.anchor_identity = identity
+    if bed.contacts is None and sim.anchor_bonds_installed:
+        log("warning: the bed holds positions only (format dem-bed-1): its contacts start "
+            "without friction springs and most bonds break in the first milliseconds; "
+            "refill it with this version of dem fill")
+    return sim
+
+
 def run_anchor(out_dir: str, bed: Bed | str, card: Card | None = None, tool: ToolSpec | str = "three_rod",
                cfg: AnchorConfig | None = None, threads: int | None = None, progress: bool = True,
                video: bool = False, plots: bool = True, log=None) -> dict:
@@ -297,22 +331,7 @@ def run_anchor(out_dir: str, bed: Bed | str, card: Card | None = None, tool: Too
     hm0, xc, yc = height_map(bed.pos, bed.rad, bed.length, bed.width)
     start_x, surface_z, motion, bounds = plan_motion(bed, cfg, hm0)
     ckpt = os.path.join(out_dir, "anchor.ckpt")
-    identity = _run_identity(bed, card, spec, cfg)
-    if os.path.exists(ckpt) and not video:
-        sim = load_checkpoint(ckpt)
-        if getattr(sim, "anchor_identity", None) != identity:
-            raise ValueError(f"checkpoint {ckpt!r} belongs to another anchor run (bed, card, tool or "
-                             f"configuration differ); delete it or choose another --out")
-        log(f"resuming {ckpt} at t = {sim.time:.4f} s")
-        if threads is not None:
-            sim.threads = threads
-    else:
-        sim = _new_anchor_sim(bed, card, spec, cfg, motion, bounds[3], threads)
-        sim.anchor_identity = identity
-        if bed.contacts is None and sim.anchor_bonds_installed:
-            log("warning: the bed holds positions only (format dem-bed-1): its contacts start "
-                "without friction springs and most bonds break in the first milliseconds; "
-                "refill it with this version of dem fill")
+    sim = _resume_or_start(ckpt, bed, card, spec, cfg, motion, bounds, threads, video, log)
     zone = sim.anchor_zone
     setup_s = time.perf_counter() - t_wall0
     n0 = sim.anchor_particles
@@ -329,12 +348,7 @@ def run_anchor(out_dir: str, bed: Bed | str, card: Card | None = None, tool: Too
         recorder.close()
     frame = force_frame(sim, start_x, bounds)
     write_csv(os.path.join(out_dir, "forces.csv"), frame)
-    pos1, rad1 = sim.pos, sim.rad
-    if zone is not None:
-        left_out = ~zone.simulated
-        pos1 = np.concatenate([bed.pos[left_out], pos1])
-        rad1 = np.concatenate([bed.rad[left_out], rad1])
-    hm1 = height_map(pos1, rad1, bed.length, bed.width)[0]
+    hm1 = _surface_after(sim, bed, zone)
     with atomic_open(os.path.join(out_dir, "surface.npz"), "wb") as fh:
         np.savez(fh, before_m=hm0, after_m=hm1, x_m=xc, y_m=yc)
     summary = summarize(frame)

@@ -16,7 +16,7 @@ import time
 import numba
 import numpy as np
 
-from dem.trials.fill import add_bin_walls
+from dem.trials.bed import add_bin_walls
 from dem.engine.materials import ContactLaw, Material
 from dem.engine.packing import lattice_positions
 from dem.engine.neighbors import PairSearch

@@ -29,15 +29,22 @@ import json
 import math
 import os
 import time
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from dem.engine import geometry as geo
-from dem.util.files import write_csv, write_text
-from dem.engine.materials import ContactLaw, Material
+from dem.engine.materials import Material
 from dem.engine.simulation import Simulation
+from dem.trials.common import (check_choice, jittered_lattice, linear_laws, mean_cube,
+                               particles_by_id, settled_test)
+from dem.util.errors import require_nonnegative, require_positive, require_range
+from dem.util.files import write_csv, write_text
 
 SHAPES = ("square", "round")
+JAM_WINDOW_S = 0.2   #: jammed: nothing left during this long (s) ...
+JAM_AFTER_S = 0.4    #: ... once the discharge has run this long (s)
+RECORD_S = 0.005     #: record interval of the discharge (s)
 
 
 def floor_with_square_hole(half: float, a: float) -> list[np.ndarray]:
@@ -67,24 +74,112 @@ def floor_with_round_hole(half: float, radius: float, segments: int = 64) -> np.
     return np.array(tris, dtype=float)
 
 
-def _laws(friction, restitution, kn, rolling_friction, wall_friction):
-    law = ContactLaw("linear", kn=kn, ks=kn, restitution=restitution, friction=friction,
-                     rolling_friction=rolling_friction)
-    wall = ContactLaw("linear", kn=kn, ks=kn, restitution=restitution, friction=wall_friction,
-                      rolling_friction=rolling_friction)
-    return law, wall
+@dataclass(frozen=True)
+class Grains:
+    """The container's particles and laws (SI units): radii uniform in [``r_min_m``,
+    ``r_max_m``] (m, 0 < r_min <= r_max), ``density`` (kg/m3, > 0), linear springs kn = ks =
+    ``kn`` (N/m, > 0), ``friction`` between particles and ``wall_friction`` on walls (>= 0),
+    ``restitution`` in (0, 1], ``rolling_friction`` (>= 0)."""
+
+    r_min_m: float = 0.0045
+    r_max_m: float = 0.0055
+    density: float = 1000.0
+    friction: float = 0.5
+    wall_friction: float = 0.3
+    restitution: float = 0.3
+    kn: float = 1e4
+    rolling_friction: float = 0.0
+
+    def __post_init__(self):
+        if not (0 < self.r_min_m <= self.r_max_m):
+            raise ValueError(f"radii must satisfy 0 < r_min <= r_max, got {self.r_min_m}, {self.r_max_m}")
+        require_positive("density", self.density, "kg/m3")
+        self.laws()  # ValueError naming a bad friction, restitution or kn
+
+    def laws(self):
+        """(particle law, wall law)."""
+        return linear_laws(self.kn, self.restitution, self.friction, self.wall_friction,
+                           self.rolling_friction)
 
 
-def _build(box_half, D, shape, r_max, height, seed, threads, law, wall_law, density):
-    sim = Simulation((-box_half, -box_half, -0.05), (box_half, box_half, height),
+@dataclass(frozen=True)
+class OrificeConfig:
+    """One orifice discharge (SI units). ``diameter_m`` orifice diameter or side (> 0 m, less
+    than the box side); ``shape`` ``"square"`` | ``"round"``; ``fill_height_m`` (> 4 r_max m;
+    None: 2.5 D); ``box_half_m`` container half side (m; None: max(1.3 D, 5 r_max));
+    ``grains``; ``seed``; ``threads``; ``dt_fraction`` of the stability limit in (0, 1];
+    ``max_s`` discharge time cap (> 0 s); ``fit_window`` (lo, hi) fractions of the container's
+    mass between which the rate is fitted (0 <= lo < hi <= 1); ``stop_fraction`` in (0, 1]
+    (stop once that fraction has left); ``out`` (folder for discharge.csv and result.json, or
+    None); ``progress``. Invalid values raise ValueError naming the field and its range."""
+
+    diameter_m: float
+    shape: str = "square"
+    fill_height_m: float | None = None
+    box_half_m: float | None = None
+    grains: Grains = field(default_factory=Grains)
+    seed: int = 0
+    threads: int | None = None
+    dt_fraction: float = 0.5
+    max_s: float = 4.0
+    fit_window: tuple = (0.10, 0.30)
+    stop_fraction: float = 0.32
+    out: str | None = None
+    progress: bool = False
+
+    def __post_init__(self):
+        D = float(self.diameter_m)
+        if not math.isfinite(D) or D <= 0:
+            raise ValueError(f"diameter must be a finite number > 0 m, got {self.diameter_m!r}")
+        if D >= 2 * self.box_half:
+            raise ValueError(f"diameter must be in (0, {2 * self.box_half:g}) m (the box side), got {self.diameter_m!r}")
+        check_choice("shape", self.shape, SHAPES)
+        H = self.fill_height
+        if not math.isfinite(H) or H <= 4 * self.grains.r_max_m:
+            raise ValueError(f"fill-height (fill_height_m) must be > {4 * self.grains.r_max_m:g} m "
+                             f"(4 largest radii), got {self.fill_height_m!r}")
+        require_range("dt_fraction", self.dt_fraction, 0.0, 1.0, True, False)
+        require_positive("max_s", self.max_s, "s")
+        lo, hi = self.fit_window
+        if not (0.0 <= lo < hi <= 1.0):
+            raise ValueError(f"fit_window must be (lo, hi) with 0 <= lo < hi <= 1, got {self.fit_window!r}")
+        require_range("stop_fraction", self.stop_fraction, 0.0, 1.0, True, False)
+        require_nonnegative("seed", self.seed)
+
+    @property
+    def box_half(self) -> float:
+        """The container's inner half side (m)."""
+        if self.box_half_m is None:
+            return max(1.3 * float(self.diameter_m), 5 * self.grains.r_max_m)
+        return self.box_half_m
+
+    @property
+    def fill_height(self) -> float:
+        """The fill level (m) the settled column is cut at."""
+        return float(2.5 * float(self.diameter_m) if self.fill_height_m is None else self.fill_height_m)
+
+
+def _container(box_half: float, z_top: float, grains: Grains, seed: int, threads):
+    """Empty container simulation (local damping 0.3) with the grain and wall materials and
+    laws; returns (sim, grain material, wall material)."""
+    law, wall_law = grains.laws()
+    sim = Simulation((-box_half, -box_half, -0.05), (box_half, box_half, z_top),
                      local_damping=0.3, record_every=500, seed=seed, threads=threads)
-    g = sim.add_material(Material("grain", density=density))
+    g = sim.add_material(Material("grain", density=grains.density))
     w = sim.add_material(Material("wall", rigid=True))
     sim.set_contact(g, g, law)
     sim.set_contact(g, w, wall_law)
+    return sim, g, w
+
+
+def _build(cfg: OrificeConfig, height: float):
+    """The container with the orifice floor and the closing plate; returns (sim, grain
+    material, plate primitive indices)."""
+    box_half, D, r_max = cfg.box_half, float(cfg.diameter_m), cfg.grains.r_max_m
+    sim, g, w = _container(box_half, height, cfg.grains, cfg.seed, cfg.threads)
     for n in ((1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0)):
         sim.walls.add(geo.PLANE, geo.plane_row(-box_half * np.array(n, float), n), w)
-    if shape == "square":
+    if cfg.shape == "square":
         for p in floor_with_square_hole(box_half, 0.5 * D):
             sim.walls.add_polygon(p, w)
     else:
@@ -95,148 +190,143 @@ def _build(box_half, D, shape, r_max, height, seed, threads, law, wall_law, dens
 
 
 def bulk_density(mass_kg: float, box_half: float, level_m: float) -> float:
+    """Mass over the volume of the box up to ``level_m`` (kg/m3)."""
     return mass_kg / ((2 * box_half) ** 2 * level_m)
 
 
-def settle_column(box_half_m: float, height_m: float, r_min_m: float, r_max_m: float,
-                  density: float = 1000.0, friction: float = 0.5, wall_friction: float = 0.3,
-                  restitution: float = 0.3, kn: float = 1e4, rolling_friction: float = 0.0,
-                  seed: int = 0, threads: int | None = None, dt_fraction: float = 0.5,
-                  progress: bool = False):
-    """Pour and settle a column of at least ``height_m`` in the box on a closed floor (a plane).
-    Returns (positions, radii) of the settled particles (sorted by id)."""
+def settle_column(box_half_m: float, height_m: float, grains: Grains | None = None, seed: int = 0,
+                  threads: int | None = None, dt_fraction: float = 0.5, progress: bool = False):
+    """Pour and settle a column of at least ``height_m`` (m) in the box of half side
+    ``box_half_m`` (m) on a closed floor (a plane). Returns (positions, radii) of the settled
+    particles (m, sorted by id)."""
+    grains = Grains() if grains is None else grains
+    r_min_m, r_max_m = grains.r_min_m, grains.r_max_m
     rng = np.random.default_rng(seed)
-    law, wall_law = _laws(friction, restitution, kn, rolling_friction, wall_friction)
     s = 2.1 * r_max_m
     xs = np.arange(-box_half_m + 1.05 * r_max_m, box_half_m - 1.05 * r_max_m + 1e-12, s)
     xs += 0.5 * ((-box_half_m + 1.05 * r_max_m - xs[0]) + (box_half_m - 1.05 * r_max_m - xs[-1]))
-    rm3 = (r_max_m ** 4 - r_min_m ** 4) / (4 * (r_max_m - r_min_m)) if r_max_m > r_min_m else r_max_m ** 3
-    lattice_phi = 4 / 3 * math.pi * rm3 / s ** 3
+    lattice_phi = 4 / 3 * math.pi * mean_cube(r_min_m, r_max_m) / s ** 3
     col = 1.2 * height_m * 0.62 / lattice_phi
     zs = np.arange(1.05 * r_max_m, col, s)
-    gz, gy, gx = np.meshgrid(zs, xs, xs, indexing="ij")
-    sites = np.column_stack([gx.ravel(), gy.ravel(), gz.ravel()])
-    sites += rng.uniform(-0.02 * s, 0.02 * s, sites.shape)
+    sites = jittered_lattice(xs, zs, s, rng)
     radii = rng.uniform(r_min_m, r_max_m, sites.shape[0])
-    sim = Simulation((-box_half_m, -box_half_m, -0.05), (box_half_m, box_half_m, col + 0.02),
-                     local_damping=0.3, record_every=500, seed=seed, threads=threads)
-    g = sim.add_material(Material("grain", density=density))
-    w = sim.add_material(Material("wall", rigid=True))
-    sim.set_contact(g, g, law)
-    sim.set_contact(g, w, wall_law)
+    sim, g, w = _container(box_half_m, col + 0.02, grains, seed, threads)
     for n in ((1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1)):
         off = 0.0 if n[2] else box_half_m
         sim.walls.add(geo.PLANE, geo.plane_row(-off * np.array(n, float), n), w)
     sim.add_particles(sites, radii, g)
     sim.set_time_step(fraction=dt_fraction)
     sim.prepare()
-    mgd = float(sim.mass.sum()) * 9.81 * 2 * float(sim.rad.mean())
-    sim.run(duration=1.2, progress=progress,
-            callback=lambda s_: s_.time > 0.15 and s_.kinetic_energy() < 1e-4 * mgd)
-    order = np.argsort(sim.ids, kind="stable")
-    return sim.pos[order].copy(), sim.rad[order].copy()
+    sim.run(duration=1.2, progress=progress, callback=settled_test(sim, 1e-4, 0.15))
+    return particles_by_id(sim)
 
 
-def run_orifice(diameter_m: float, shape: str = "square", fill_height_m: float | None = None,
-                box_half_m: float | None = None, r_min_m: float = 0.0045, r_max_m: float = 0.0055,
-                density: float = 1000.0, friction: float = 0.5, wall_friction: float = 0.3,
-                restitution: float = 0.3, kn: float = 1e4, rolling_friction: float = 0.0,
-                seed: int = 0, threads: int | None = None, dt_fraction: float = 0.5,
-                max_s: float = 4.0, fit_window=(0.10, 0.30), stop_fraction: float = 0.32,
-                column=None, out: str | None = None, progress: bool = False) -> dict:
-    """Fill the container, open the orifice, return the discharge figures (dict, SI).
-
-    ``column``: (positions, radii) from :func:`settle_column` for this box and radii (reused
-    across orifices and fill heights; it must be at least ``fill_height_m`` high)."""
-    t0 = time.perf_counter()
-    D = float(diameter_m)
-    if not math.isfinite(D) or D <= 0:
-        raise ValueError(f"diameter must be a finite number > 0 m, got {diameter_m!r}")
-    if box_half_m is None:
-        box_half_m = max(1.3 * D, 5 * r_max_m)
-    if fill_height_m is None:
-        fill_height_m = 2.5 * D
-    if D >= 2 * box_half_m:
-        raise ValueError(f"diameter must be in (0, {2 * box_half_m:g}) m (the box side), got {diameter_m!r}")
-    if shape not in SHAPES:
-        raise ValueError(f"shape must be one of {list(SHAPES)}, got {shape!r}")
-    H = float(fill_height_m)
-    if not math.isfinite(H) or H <= 4 * r_max_m:
-        raise ValueError(f"fill-height must be > {4 * r_max_m:g} m (4 largest radii), got {fill_height_m!r}")
-    if not (0 < r_min_m <= r_max_m):
-        raise ValueError(f"radii must satisfy 0 < r_min <= r_max, got {r_min_m}, {r_max_m}")
-    law, wall_law = _laws(friction, restitution, kn, rolling_friction, wall_friction)
-    if column is None:
-        column = settle_column(box_half_m, H, r_min_m, r_max_m, density, friction, wall_friction,
-                               restitution, kn, rolling_friction, seed, threads, dt_fraction,
-                               progress)
+def _filled_container(cfg: OrificeConfig, column):
+    """The container with the particles of ``column`` below the fill height, settled 0.05 s
+    with the orifice closed; returns (sim, plate indices, radii of the kept particles m)."""
+    H = cfg.fill_height
     cpos, crad = column
     if float(np.max(cpos[:, 2] + crad)) < H:
         raise ValueError("the settled column is lower than fill-height")
     keep = cpos[:, 2] <= H
-    pos, rad = cpos[keep], crad[keep]
     if keep.sum() < 10:
         raise ValueError("fill-height too small: fewer than 10 particles")
-    sim, g, plate = _build(box_half_m, D, shape, r_max_m, H + 0.02, seed, threads, law, wall_law, density)
-    sim.add_particles(pos, rad, g, check_overlap=False)
-    sim.set_time_step(fraction=dt_fraction)
+    sim, g, plate = _build(cfg, H + 0.02)
+    sim.add_particles(cpos[keep], crad[keep], g, check_overlap=False)
+    sim.set_time_step(fraction=cfg.dt_fraction)
     sim.prepare()
     sim.run(duration=0.05)
-    fill_wall = time.perf_counter() - t0
+    return sim, plate, crad[keep]
+
+
+def _fill_level_and_density(sim, box_half: float) -> tuple[float, float]:
+    """(fill level m: the highest sphere top, bulk density kg/m3 of the slab from 2 d_mean
+    above the floor to 2 d_mean below the level; of the whole fill when that slab is thin)."""
     level = float(np.max(sim.pos[:, 2] + sim.rad))
-    total = float(sim.mass.sum())
     d_mean = 2.0 * float(sim.rad.mean())
     zc = sim.pos[:, 2]
     slab = (zc >= 2 * d_mean) & (zc <= level - 2 * d_mean)
     if level - 4 * d_mean > 2 * d_mean:
-        rho_b = bulk_density(float(sim.mass[slab].sum()), box_half_m, level - 4 * d_mean)
-    else:
-        rho_b = bulk_density(total, box_half_m, level)
-    # discharge
+        return level, bulk_density(float(sim.mass[slab].sum()), box_half, level - 4 * d_mean)
+    return level, bulk_density(float(sim.mass.sum()), box_half, level)
+
+
+def _discharge(sim, plate, cfg: OrificeConfig, total: float):
+    """Open the orifice and run; returns (records (t s, discharged kg, kinetic J), stop reason)."""
     sim.local_damping = 0.0
     sim.reset_clock()
-    sim.record_every = max(1, int(round(0.005 / sim.dt)))
+    sim.record_every = max(1, int(round(RECORD_S / sim.dt)))
     sim.set_walls_active(plate, False)
     rows = []
     state = {"reason": "max_time"}
+    k = int(round(JAM_WINDOW_S / RECORD_S))
 
     def watch(s_):
         rows.append((s_.time, s_.removed_mass, s_.kinetic_energy()))
-        if s_.removed_mass >= stop_fraction * total:
+        if s_.removed_mass >= cfg.stop_fraction * total:
             state["reason"] = "emptied"
             return True
-        k = int(round(0.2 / 0.005))
-        if s_.time > 0.4 and len(rows) > k and rows[-1][1] - rows[-1 - k][1] <= 0.0:
+        if s_.time > JAM_AFTER_S and len(rows) > k and rows[-1][1] - rows[-1 - k][1] <= 0.0:
             state["reason"] = "jammed"
             return True
         return False
 
-    sim.run(duration=max_s, progress=progress, callback=watch)
-    t = np.array([r[0] for r in rows])
-    m = np.array([r[1] for r in rows])
+    sim.run(duration=cfg.max_s, progress=cfg.progress, callback=watch)
+    return rows, state["reason"]
+
+
+def _rate_fit(t, m, total: float, fit_window) -> tuple[float, float, int]:
+    """(slope kg/s, its standard error, points) of the discharged mass against time where it
+    lies in ``fit_window`` x ``total``; (0, NaN, points) with fewer than 4 points."""
     sel = (m >= fit_window[0] * total) & (m <= fit_window[1] * total)
     if sel.sum() >= 4:
         (rate, c0), cov = np.polyfit(t[sel], m[sel], 1, cov=True)
-        rate_err = float(math.sqrt(cov[0, 0]))
-    else:
-        rate, rate_err = 0.0, float("nan")
-    res = {"diameter_m": D, "shape": shape, "fill_height_m": H, "fill_level_m": level,
-           "box_half_m": box_half_m, "particles": int(keep.sum()), "total_mass_kg": total,
-           "bulk_density_kg_m3": rho_b, "mean_diameter_m": float(2 * rad.mean()),
-           "d_max_m": 2 * r_max_m, "mass_flow_rate_kg_s": float(rate),
-           "mass_flow_rate_fit_se_kg_s": rate_err, "fit_window_fraction": list(fit_window),
-           "fit_points": int(sel.sum()), "discharged_mass_kg": float(sim.removed_mass),
-           "stop_reason": state["reason"], "flowed": bool(rate > 0 and state["reason"] != "jammed"),
+        return rate, float(math.sqrt(cov[0, 0])), int(sel.sum())
+    return 0.0, float("nan"), int(sel.sum())
+
+
+def run_orifice(config: OrificeConfig, column=None) -> dict:
+    """Fill the container, open the orifice, return the discharge figures (dict, SI).
+
+    ``column``: (positions, radii) from :func:`settle_column` for this box and grains (reused
+    across orifices and fill heights; it must be at least ``fill_height_m`` high)."""
+    t0 = time.perf_counter()
+    cfg = config
+    gr = cfg.grains
+    if column is None:
+        column = settle_column(cfg.box_half, cfg.fill_height, gr, cfg.seed, cfg.threads,
+                               cfg.dt_fraction, cfg.progress)
+    sim, plate, radii = _filled_container(cfg, column)
+    fill_wall = time.perf_counter() - t0
+    level, rho_b = _fill_level_and_density(sim, cfg.box_half)
+    total = float(sim.mass.sum())
+    rows, reason = _discharge(sim, plate, cfg, total)
+    t = np.array([r[0] for r in rows])
+    m = np.array([r[1] for r in rows])
+    rate, rate_err, points = _rate_fit(t, m, total, cfg.fit_window)
+    res = {"diameter_m": float(cfg.diameter_m), "shape": cfg.shape, "fill_height_m": cfg.fill_height,
+           "fill_level_m": level, "box_half_m": cfg.box_half, "particles": int(radii.size),
+           "total_mass_kg": total, "bulk_density_kg_m3": rho_b,
+           "mean_diameter_m": float(2 * radii.mean()),
+           "d_max_m": 2 * gr.r_max_m, "mass_flow_rate_kg_s": float(rate),
+           "mass_flow_rate_fit_se_kg_s": rate_err, "fit_window_fraction": list(cfg.fit_window),
+           "fit_points": points, "discharged_mass_kg": float(sim.removed_mass),
+           "stop_reason": reason, "flowed": bool(rate > 0 and reason != "jammed"),
            "simulated_s": float(sim.time), "dt_s": float(sim.dt),
            "dt_limit_s": float(sim.dt_limit), "fill_wall_s": fill_wall,
-           "wall_s": time.perf_counter() - t0, "friction": friction, "wall_friction": wall_friction,
-           "restitution": restitution, "kn_N_per_m": kn, "rolling_friction": rolling_friction,
-           "density_kg_m3": density, "seed": seed}
-    if out is not None:
-        import pandas as pd
-        os.makedirs(out, exist_ok=True)
-        write_csv(os.path.join(out, "discharge.csv"),
-                  pd.DataFrame({"t_s": t, "discharged_mass_kg": m,
-                                "kinetic_J": [r[2] for r in rows]}))
-        write_text(os.path.join(out, "result.json"), json.dumps(res, indent=2) + "\n")
+           "wall_s": time.perf_counter() - t0, "friction": gr.friction,
+           "wall_friction": gr.wall_friction, "restitution": gr.restitution, "kn_N_per_m": gr.kn,
+           "rolling_friction": gr.rolling_friction, "density_kg_m3": gr.density, "seed": cfg.seed}
+    if cfg.out is not None:
+        _write_outputs(cfg.out, res, t, m, [r[2] for r in rows])
     return res
+
+
+def _write_outputs(out: str, res: dict, t, m, kinetic) -> None:
+    """``out/discharge.csv`` (t s, discharged kg, kinetic J) and ``out/result.json``."""
+    import pandas as pd
+
+    os.makedirs(out, exist_ok=True)
+    write_csv(os.path.join(out, "discharge.csv"),
+              pd.DataFrame({"t_s": t, "discharged_mass_kg": m, "kinetic_J": kinetic}))
+    write_text(os.path.join(out, "result.json"), json.dumps(res, indent=2) + "\n")

@@ -28,7 +28,7 @@ import pandas as pd
 sys.path.insert(0, os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..")))
 
 from dem.trials.anchor import quick_config, run_anchor  # noqa: E402
-from dem.trials.fill import load_bed  # noqa: E402
+from dem.trials.bed import load_bed  # noqa: E402
 from dem.io.card import load_card  # noqa: E402
 from dem.util.files import write_csv # noqa: E402
 

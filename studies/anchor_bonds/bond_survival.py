@@ -36,7 +36,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..")))
 
-from dem.trials.fill import build_bed_simulation, load_bed, surface_height  # noqa: E402
+from dem.trials.bed import build_bed_simulation, load_bed, surface_height  # noqa: E402
 from dem.io.card import load_card  # noqa: E402
 from dem.engine.contact import BOND_INTACT  # noqa: E402
 
@@ -103,7 +103,7 @@ def main(argv=None):
         if variant == "restored_still":
             sim.vel[:] = 0.0
             sim.omg[:] = 0.0
-            sim._forces_valid = False
+            sim.invalidate_forces()
         if variant == "resettled":
             sim.bond_state[:] = 0          # no bonds while the friction forces rebuild
             sim.local_damping = 0.7

@@ -27,10 +27,11 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.abspath(os.path.join(HERE, "..", "..")))
 
 from dem.util.files import write_csv, write_text # noqa: E402
-from dem.trials.orifice import run_orifice, settle_column  # noqa: E402
+from dem.trials.orifice import Grains, OrificeConfig, run_orifice, settle_column  # noqa: E402
 
 BOX = 0.07
 R_MIN, R_MAX = 0.0045, 0.0055
+GRAINS = Grains(r_min_m=R_MIN, r_max_m=R_MAX)
 DIAMETERS = [0.040, 0.045, 0.050, 0.055, 0.060]
 H_SWEEP = 0.09
 H_CHECK = [0.07, 0.11]
@@ -42,8 +43,8 @@ def _one(args):
     D, H, column_file = args
     z = np.load(column_file)
     t = time.perf_counter()
-    r = run_orifice(D, "square", H, box_half_m=BOX, r_min_m=R_MIN, r_max_m=R_MAX, threads=1,
-                    max_s=6.0, column=(z["pos"], z["rad"]))
+    r = run_orifice(OrificeConfig(D, "square", H, box_half_m=BOX, grains=GRAINS, threads=1, max_s=6.0),
+                    column=(z["pos"], z["rad"]))
     r["run_wall_s"] = time.perf_counter() - t
     return r
 
@@ -140,7 +141,7 @@ def main(argv=None):
     t0 = time.perf_counter()
     col_file = os.path.join(a.out, "column.npz")
     tc = time.perf_counter()
-    pos, rad = settle_column(BOX, max(H_CHECK + [H_SWEEP]), R_MIN, R_MAX, threads=1)
+    pos, rad = settle_column(BOX, max(H_CHECK + [H_SWEEP]), GRAINS, threads=1)
     np.savez(col_file, pos=pos, rad=rad)
     column_wall = time.perf_counter() - tc
     print(f"column: {pos.shape[0]} particles, {column_wall:.0f} s", flush=True)

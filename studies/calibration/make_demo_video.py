@@ -8,7 +8,7 @@ Writes ``hopper.mp4`` (+ sidecar ``hopper.mp4.json``: camera, frame times), the 
 calibration: sizes, density, rolling resistance, wall values) and ``hopper_truth.json`` (the true
 values, the DEM's own outcome and the scale).
 
-The film is the hopper trial's own (``run_hopper_trial(video=True)``, real time, 30 fps),
+The film is the hopper trial's own (``run_hopper_trial`` with ``HopperConfig(video=True)``, real time, 30 fps),
 reduced to 640 x 480, with ``LEAD`` copies of the first frame before the outlet opens (the
 camera films the full hopper before the test) and ``TAIL`` copies of the last frame (it films
 the settled pile for a moment), so the vision pipeline sees a background, the flow and a rest.
@@ -26,7 +26,7 @@ import cv2
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", ".."))
 
 from dem.io.card import card_from_dict, load_card  # noqa: E402
-from dem.trials.hopper import run_hopper_trial  # noqa: E402
+from dem.trials.hopper import HopperConfig, run_hopper_trial  # noqa: E402
 
 TRUE_VALUES = {"bond_tensile_N": 1.0e-3, "bond_shear_N": 1.0e-3, "friction": 0.6,
                "kn_N_per_m": 8.0e3, "ks_N_per_m": 6.0e3}
@@ -61,8 +61,10 @@ def main(argv=None):
     card_in, truth = cards()
     tmp = tempfile.mkdtemp(prefix="demo_video_")
     try:
-        r = run_hopper_trial(truth, opening_m=0.032, scale=a.scale, seed=a.seed, out=tmp, video=True)
-        r13 = run_hopper_trial(truth, opening_m=0.013, scale=a.scale, seed=a.seed, max_s=0.45)
+        r = run_hopper_trial(truth, HopperConfig(opening_m=0.032, scale=a.scale, seed=a.seed,
+                                                 out=tmp, video=True))
+        r13 = run_hopper_trial(truth, HopperConfig(opening_m=0.013, scale=a.scale, seed=a.seed,
+                                                   max_s=0.45))
         with open(os.path.join(tmp, "hopper.mp4.json")) as fh:
             meta = json.load(fh)
         cap = cv2.VideoCapture(os.path.join(tmp, "hopper.mp4"))

@@ -5,11 +5,11 @@
     NUMBA_NUM_THREADS=1 python studies/hopper_pile/run_factors.py --scale paper --floor rough
     python studies/hopper_pile/run_factors.py --table
 
-Each trial is ``dem.hopper.run_hopper_trial`` (the code behind ``dem hopper``) on the default
+Each trial is ``dem.trials.hopper.run_hopper_trial`` (the code behind ``dem hopper``) on the default
 card (``dem/cards/seed_table1.json``) with one or more of these changed:
 
 * ``--outlet-z``: outlet height above the floor (m; the seed's 0.16);
-* ``--floor rough``: a layer of glued grains (:func:`dem.hopper.add_rough_floor`) instead of the
+* ``--floor rough``: a layer of glued grains (:func:`dem.trials.hopper_geometry.add_rough_floor`) instead of the
   flat plane;
 * ``--extension``: a vertical bin of that height (m) kept and filled on top of the hopper (a larger
   charge, a bigger pile: the pile's size in grain diameters grows);
@@ -35,7 +35,8 @@ sys.path.insert(0, os.path.abspath(os.path.join(HERE, "..", "..")))
 sys.path.insert(0, os.path.abspath(os.path.join(HERE, "..")))
 
 from dem.io.card import card_from_dict, load_card  # noqa: E402
-from dem.trials.hopper import OUTLET_Z_M, run_hopper_trial  # noqa: E402
+from dem.trials.hopper import HopperConfig, run_hopper_trial  # noqa: E402
+from dem.trials.hopper_geometry import OUTLET_Z_M  # noqa: E402
 import results_csv  # noqa: E402
 
 RESULTS = os.path.join(HERE, "factors.csv")
@@ -81,9 +82,9 @@ def run_one(scale, opening, seed, outlet_z_m=OUTLET_Z_M, floor="flat", extension
         print("skip", key, flush=True)
         return None
     card = make_card(sets)
-    res = run_hopper_trial(card, opening_m=opening, scale=scale, seed=seed, threads=threads,
-                           outlet_z_m=outlet_z_m, floor=floor, kept_extension_m=extension_m,
-                           local_damping=local_damping, max_s=max_s)
+    res = run_hopper_trial(card, HopperConfig(
+        opening_m=opening, scale=scale, seed=seed, threads=threads, outlet_z_m=outlet_z_m,
+        floor=floor, kept_extension_m=extension_m, local_damping=local_damping, max_s=max_s))
     row = dict(key)
     row.update({"flowed": res.flowed, "discharged_fraction": res.discharged_fraction,
                 "mass_flow_rate_kg_s": res.mass_flow_rate_kg_s,

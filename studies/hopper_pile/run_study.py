@@ -5,7 +5,7 @@
     NUMBA_NUM_THREADS=1 python studies/hopper_pile/run_study.py --scale quick \
         --openings 0.032 --rolling 0.3 --wall-rolling 0.3 --bonds 5e-3 --seeds 0 1 2   # one grid
 
-Each trial is ``dem.hopper.run_hopper_trial`` (the same code as ``dem hopper``) on
+Each trial is ``dem.trials.hopper.run_hopper_trial`` (the same code as ``dem hopper``) on
 ``dem/cards/seed_table1.json`` with only these values replaced: ``contact.rolling_friction``
 (particle-particle, "rolling"), ``wall.rolling_friction`` (particle-wall: the hopper faces and the
 floor, "wall_rolling") and ``contact.bond_tensile_N = contact.bond_shear_N`` ("bond"). Friction
@@ -30,7 +30,7 @@ sys.path.insert(0, os.path.abspath(os.path.join(HERE, "..", "..")))
 sys.path.insert(0, os.path.abspath(os.path.join(HERE, "..")))
 
 from dem.io.card import card_from_dict, load_card  # noqa: E402
-from dem.trials.hopper import run_hopper_trial  # noqa: E402
+from dem.trials.hopper import HopperConfig, run_hopper_trial  # noqa: E402
 import results_csv  # noqa: E402
 
 BASE_CARD = os.path.abspath(os.path.join(HERE, "..", "..", "dem", "cards", "seed_table1.json"))
@@ -81,7 +81,8 @@ def _key(row) -> tuple:
 def run_one(scale, opening, rolling, wall_rolling, bond, seed, max_s):
     card = make_card(rolling, wall_rolling, bond)
     t0 = time.perf_counter()
-    r = run_hopper_trial(card, opening, scale, seed=seed, threads=1, max_s=max_s)
+    r = run_hopper_trial(card, HopperConfig(opening_m=opening, scale=scale, seed=seed, threads=1,
+                                            max_s=max_s))
     return {"scale": scale, "opening_m": opening, "rolling": rolling, "wall_rolling": wall_rolling,
             "bond_N": bond, "seed": seed, "flowed": r.flowed,
             "discharged_fraction": r.discharged_fraction,

@@ -53,6 +53,7 @@ sys.path.insert(0, os.path.abspath(os.path.join(HERE, "..")))
 
 from dem import geometry as geo # noqa: E402
 from dem.io.card import load_card  # noqa: E402
+from dem.trials import common  # noqa: E402
 from dem.trials.repose import binned_repose_angle  # noqa: E402
 from dem.io.checkpoint import load_checkpoint # noqa: E402
 from dem.engine.kinematics import PrescribedMotion  # noqa: E402
@@ -73,9 +74,7 @@ FILL_VERSION = 1
 
 
 def cache_dir() -> str:
-    base = os.environ.get("REGOLITH_CACHE") or os.path.join(os.path.expanduser("~"), ".cache",
-                                                             "regolith-anchor")
-    return os.path.join(base, "repose_static")
+    return common.cache_dir("repose_static")
 
 
 def card_values():
@@ -195,8 +194,7 @@ def make_fill(args):
     sim.local_damping = 0.3
     sim.set_time_step(fraction=1.0)
     sim.prepare()
-    mg_d = float(sim.mass.sum()) * 9.81 * 2.0 * float(np.mean(sim.rad))
-    sim.run(duration=3.0, callback=lambda s: s.time > 0.2 and s.kinetic_energy() < 1e-4 * mg_d)
+    sim.run(duration=3.0, callback=common.settled_test(sim, 1e-4, 0.2))
     os.makedirs(cache_dir(), exist_ok=True)
     sim.save_checkpoint(path)
     return sim, time.perf_counter() - t0
@@ -240,15 +238,13 @@ def run_trial(args, rolling: float) -> dict:
     t_lift = lift / args.lift_speed
     sim.tools[0].motion = PrescribedMotion([t0, t0 + t_lift], [[0.0, 0.0, 0.0], [0.0, 0.0, lift]])
     floor_z = float(np.mean(sim.rad)) if args.floor == "rough" else 0.0
-    total = float(sim.mass.sum())
-    mg_d = total * 9.81 * 2.0 * float(np.mean(sim.rad))
+    mg_d = common.weight_diameter(sim)
     state = {"stop": "max_time"}
 
     def rest(s):
         if s.time < t0 + t_lift:
             return False
-        ke_t = 0.5 * float(np.sum(s.mass * np.sum(s.vel ** 2, axis=1)))
-        if ke_t < 1e-4 * mg_d:
+        if common.translational_energy(s) < 1e-4 * mg_d:
             state["stop"] = "rest"
             return True
         return False

@@ -184,8 +184,8 @@ def _cmd_anchor(args) -> int:
     from dem.trials.fill import run_fill, spec_for_scale
     from dem.io.card import load_card
     from dem.io.tool_spec import load_tool_spec
-    if args.scale not in ("paper", "quick"):
-        raise ValueError(f"--scale must be one of ['paper', 'quick'], got {args.scale!r}")
+    from dem.trials.common import check_scale
+    check_scale(args.scale, "--scale")
     if args.threads is not None and args.threads < 1:
         raise ValueError(f"--threads must be >= 1, got {args.threads}")
     card = load_card(args.card)

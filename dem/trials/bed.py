@@ -19,7 +19,7 @@ from dem.engine import geometry as geo
 from dem.engine.neighbors import carry_pair_state, carry_wall_state
 from dem.engine.simulation import Simulation
 from dem.io.card import Card
-from dem.trials.common import card_time_step, install_card_bonds
+from dem.trials.common import install_card_bonds, set_card_time_step
 from dem.util.files import atomic_open
 
 FILL_FORMAT = "dem-bed-2"
@@ -231,8 +231,8 @@ def build_bed_simulation(bed: Bed, card: Card, dt: float | None = None, dt_fract
                               omegas=None if c is None else c.omg[sel],
                               check_overlap=False, fixed=fixed[sel])
             added.append(np.flatnonzero(sel))
-    if dt is None and card.data["contact"]["model"] == "linear":
-        sim.set_time_step(dt=card_time_step(card, dt_fraction))
+    if dt is None:
+        set_card_time_step(sim, card, dt_fraction)
     sim.prepare()
     sim.bed_histories = 0
     if c is not None:

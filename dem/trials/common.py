@@ -95,12 +95,20 @@ def card_time_step(card, fraction: float) -> float | None:
     """``fraction`` x sqrt(m_min / k) (s) for a linear card (m_min: the mass of the smallest
     sphere of any class, k: the larger of kn and ks); None for a Hertz card (the engine's
     default applies)."""
-    m_min = min(c.density * 4.0 / 3.0 * math.pi * smallest_radius(c) ** 3 for c in card.classes)
     c = card.data["contact"]
     if c["model"] != "linear":
         return None
+    m_min = min(p.density * 4.0 / 3.0 * math.pi * smallest_radius(p) ** 3 for p in card.classes)
     k = max(c["kn_N_per_m"], c["ks_N_per_m"])
     return fraction * math.sqrt(m_min / k)
+
+
+def set_card_time_step(sim, card, fraction: float) -> None:
+    """Ask ``sim`` for :func:`card_time_step` (s), fixed whatever the particles; a Hertz card
+    keeps the engine's default."""
+    dt = card_time_step(card, fraction)
+    if dt is not None:
+        sim.set_time_step(dt=dt)
 
 
 def smallest_radius(pclass) -> float:
@@ -110,9 +118,10 @@ def smallest_radius(pclass) -> float:
 
 
 # ----------------------------------------------------------------------------- rest tests
-def weight_diameter(sim) -> float:
-    """M g d_mean (J) of the particles now in ``sim``: the energy scale of the rest tests."""
-    return float(sim.mass.sum()) * G * 2.0 * float(np.mean(sim.rad))
+def weight_diameter(sim, fraction: float = 1.0) -> float:
+    """``fraction`` x M g d_mean (J) of the particles now in ``sim``: the energy scale of the
+    rest tests (a product taken left to right, so that every trial keeps its own bits)."""
+    return fraction * float(sim.mass.sum()) * G * 2.0 * float(np.mean(sim.rad))
 
 
 def translational_energy(sim) -> float:

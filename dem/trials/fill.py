@@ -62,7 +62,7 @@ from dem.engine.simulation import Simulation
 from dem.io.card import Card, load_card
 from dem.io.checkpoint import load_checkpoint
 from dem.trials.bed import add_bin_walls, contact_state_of, load_bed, save_bed, surface_height
-from dem.trials.common import G, card_time_step, check_choice, weight_diameter
+from dem.trials.common import G, check_choice, set_card_time_step, weight_diameter
 
 
 @dataclass
@@ -156,15 +156,7 @@ def surface_top(sim: Simulation) -> float:
 
 def rest_energy(sim: Simulation, spec: FillSpec) -> float:
     """The fill's rest threshold (J): ``spec.ke_tol`` x M g d_mean of the particles in the bin."""
-    return spec.ke_tol * weight_diameter(sim)
-
-
-def _set_time_step(sim: Simulation, spec: FillSpec, card: Card) -> None:
-    """dt from the whole card (the smallest radius of any class), fixed for the whole fill; the
-    engine's default for a Hertz card."""
-    dt = card_time_step(card, spec.dt_fraction)
-    if dt is not None:
-        sim.set_time_step(dt=dt)
+    return weight_diameter(sim, spec.ke_tol)
 
 
 def _fill_layer(sim: Simulation, spec: FillSpec, card: Card, ids: dict, k: int, progress: bool,
@@ -245,7 +237,7 @@ def run_fill(out: str, card: Card | None = None, scale: str = "quick", seed: int
     ckpt = _checkpoint_path(out)
     t_wall0 = time.perf_counter()
     sim, ids, layers_info = _start_or_resume(ckpt, meta, spec, card, seed, threads, log)
-    _set_time_step(sim, spec, card)
+    set_card_time_step(sim, card, spec.dt_fraction)  # from the whole card: fixed for the fill
     for k in range(len(layers_info), len(spec.layers)):
         info = _fill_layer(sim, spec, card, ids, k, progress, log)
         layers_info.append(info)

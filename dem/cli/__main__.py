@@ -1,0 +1,5 @@
+import sys
+
+from dem.cli.main import main
+
+sys.exit(main())

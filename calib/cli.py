@@ -15,6 +15,7 @@ import os
 import sys
 
 from calib.errors import MeasurementError
+from dem.util.cli import HelpWithDefaults, package_version
 
 __all__ = ["main", "SUBCOMMANDS"]
 
@@ -151,34 +152,14 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-class _HelpWithDefaults(argparse.HelpFormatter):
-    """Shows ``(default: X)`` after a flag's help where X says something and the text does not."""
-
-    def _get_help_string(self, action):
-        text = action.help or ""
-        default = action.default
-        if "default" in text or default in (None, False, argparse.SUPPRESS) or default == []:
-            return text
-        return f"{text} (default: %(default)s)"
-
-
-def _version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("regolith-anchor")
-    except PackageNotFoundError:
-        return "unknown (not installed)"
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="calib", description="Hopper-test calibration tools: measure footage, fit DEM "
                 "contact parameters to it, report the fit")
-    p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    p.add_argument("--version", action="version", version=f"%(prog)s {package_version()}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for name, (help_, add, _) in SUBCOMMANDS.items():
         add(sub.add_parser(name, help=help_, description=help_,
-                           formatter_class=_HelpWithDefaults))
+                           formatter_class=HelpWithDefaults))
     return p
 
 

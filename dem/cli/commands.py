@@ -68,8 +68,10 @@ def _add_hopper(sub):
     p.add_argument("--outlet-height", type=float, default=None,
                    help="outlet height above the floor (m), in (0, 1]; default the seed's 0.16")
     p.add_argument("--no-cache", action="store_true", help="always refill the hopper")
-    p.add_argument("--video", action="store_true", help="side-view film (needs dem.render)")
-    p.add_argument("--progress", action="store_true")
+    p.add_argument("--video", action="store_true", help="side-view film OUT/hopper.mp4")
+    p.add_argument("--vtk-every", type=float, default=None, metavar="S",
+                   help="ParaView series in OUT/vtk every S simulated seconds (particles, walls; series.pvd)")
+    p.add_argument("--progress", action="store_true", help="show a progress bar")
     p.add_argument("--out", required=True, help="output folder")
     p.set_defaults(func=_cmd_hopper)
 
@@ -93,7 +95,7 @@ def _cmd_hopper(args) -> int:
         opening_m=args.opening, scale=args.scale, seed=args.seed, out=args.out, video=args.video,
         progress=args.progress, threads=args.threads, dt_fraction=args.dt_fraction,
         use_cache=not args.no_cache, local_damping=args.local_damping, floor=args.floor,
-        outlet_z_m=outlet_z))
+        outlet_z_m=outlet_z, vtk_every_s=args.vtk_every))
     d = res.to_dict()
     d.pop("thresholds", None)
     print(json.dumps(jsonable(d), indent=2))
@@ -113,6 +115,7 @@ def _add_orifice(sub):
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--max-time", type=float, default=4.0, help="simulated discharge time (s)")
+    p.add_argument("--progress", action="store_true", help="show a progress bar")
     p.add_argument("--out", required=True, help="output folder")
     p.set_defaults(func=_cmd_orifice)
 
@@ -124,7 +127,7 @@ def _cmd_orifice(args) -> int:
     grains = Grains(r_min_m=args.r_min, r_max_m=args.r_max, friction=args.friction)
     res = run_orifice(OrificeConfig(args.diameter, args.shape, args.fill_height, args.box_half,
                                     grains=grains, seed=args.seed, threads=args.threads,
-                                    max_s=args.max_time, out=args.out))
+                                    max_s=args.max_time, out=args.out, progress=args.progress))
     print(json.dumps(res, indent=2))
     return 0
 
@@ -135,6 +138,7 @@ def _add_fill(sub):
     p.add_argument("--scale", default="quick", help="paper (50 x 25 x 10 cm, 100,000 particles) or quick (16 x 8 cm section, 5,000)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=None)
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--out", required=True, help="bed file (.npz); OUT.fill.ckpt holds the per-layer checkpoint")
     p.set_defaults(func=_cmd_fill)
 
@@ -147,7 +151,8 @@ def _cmd_fill(args) -> int:
         raise ValueError(f"--threads must be >= 1, got {args.threads}")
     if not args.out.endswith(".npz"):
         raise ValueError(f"--out must be a .npz file name, got {args.out!r}")
-    res = run_fill(args.out, card=load_card(args.card), spec=spec, seed=args.seed, threads=args.threads)
+    res = run_fill(args.out, card=load_card(args.card), spec=spec, seed=args.seed, threads=args.threads,
+                   progress=not args.no_progress)
     print(json.dumps({k: v for k, v in res.items() if k != "layers"}, indent=2))
     return 0
 
@@ -173,7 +178,11 @@ def _add_anchor(sub):
                         "none); rerunning the command resumes")
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--video", action="store_true", help="write OUT/anchor.mp4 (needs dem.render)")
+    p.add_argument("--video", action="store_true", help="write OUT/anchor.mp4 (a film cannot be resumed)")
+    p.add_argument("--vtk-every", type=float, default=None, metavar="S",
+                   help="ParaView series in OUT/vtk every S simulated seconds (particles, walls and "
+                        "tool; series.pvd); continued on resume")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--out", required=True, help="output folder")
     p.set_defaults(func=_cmd_anchor)
 
@@ -199,17 +208,15 @@ def _cmd_anchor(args) -> int:
             kw[key] = v
     cfg = (paper_config if args.scale == "paper" else quick_config)(orientation_deg=args.orientation, **kw)
     cfg.validate()
-    if args.video:
-        import importlib.util
-        if importlib.util.find_spec("dem.render") is None:  # fail before any work
-            raise ValueError("--video needs dem.render (render_frame, VideoRecorder), which is "
-                             "not available in this checkout yet; run without --video")
+    if args.vtk_every is not None and not args.vtk_every > 0:
+        raise ValueError(f"--vtk-every must be > 0 s, got {args.vtk_every}")
     bed = args.bed
     if bed is None:
         bed = os.path.join(args.out, "bed.npz")
-        run_fill(bed, card=card, spec=spec_for_scale(args.scale), seed=args.seed, threads=args.threads)
+        run_fill(bed, card=card, spec=spec_for_scale(args.scale), seed=args.seed, threads=args.threads,
+                 progress=not args.no_progress)
     res = run_anchor(args.out, bed, card=card, tool=tool, cfg=cfg, threads=args.threads,
-                     video=args.video)
+                     video=args.video, vtk_every_s=args.vtk_every, progress=not args.no_progress)
     print(json.dumps({k: v for k, v in res.items() if k != "config"}, indent=2))
     return 0
 

@@ -1,6 +1,8 @@
-"""The ``dem`` command line: ``dem impact``, ``dem bench bed``, ``dem pile``.
+"""The ``dem`` command line: ``dem impact`` here, the trials in :mod:`dem.cli.commands`.
 
-Bad input gives a one-line message on stderr and exit code 2 (no traceback).
+Bad input gives a one-line message on stderr and exit code 2 (no traceback), before any work:
+an output folder is created and tested first; a simulation that fails (non-finite state) also
+ends in one line, exit code 3.
 """
 from __future__ import annotations
 
@@ -55,8 +57,12 @@ def _cmd_impact(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="dem", description="Numba DEM engine (SI units)")
+    from dem.util.cli import describe_subcommands, package_version
+
+    parser = _Parser(prog="dem", description="Numba DEM engine and its lab trials (SI units)")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {package_version()}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    describe_subcommands(sub)
     _add_impact(sub)
     for extra in _EXTRA_COMMANDS:
         extra(sub)
@@ -70,13 +76,22 @@ _EXTRA_COMMANDS: list = []
 def main(argv=None) -> int:
     from dem.cli.commands import register_all
     register_all(_EXTRA_COMMANDS)
+    from dem.util.cli import writable_folder
+    from dem.util.errors import SimulationError
+
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        out = getattr(args, "out", None)
+        if out and args.command not in ("fill",):          # fill's --out is a file (BED.npz)
+            writable_folder(out)
         return int(args.func(args) or 0)
     except ValueError as exc:
-        sys.stderr.write(f"dem {args.command}: error: {exc}\n")
+        sys.stderr.write(f"dem {args.command}: error: {' '.join(str(exc).split())}\n")
         return 2
+    except SimulationError as exc:
+        sys.stderr.write(f"dem {args.command}: simulation failed: {' '.join(str(exc).split())}\n")
+        return 3
     except KeyboardInterrupt:
         sys.stderr.write(f"\ndem {args.command}: interrupted; finished results and the last "
                          f"checkpoint are kept (fill and anchor: run the same command to resume)\n")

@@ -259,9 +259,13 @@ def load_card(path: str | None = None) -> Card:
     path = DEFAULT_CARD_PATH if path is None else path
     if not os.path.exists(path):
         raise ValueError(f"card file {path!r} does not exist")
+    if os.path.isdir(path):
+        raise ValueError(f"card file {path!r} is a folder, not a JSON file")
     try:
         with open(path) as fh:
             d = json.load(fh)
+    except UnicodeDecodeError:
+        raise ValueError(f"card file {path!r} is not a text (JSON) file") from None
     except json.JSONDecodeError as exc:
         raise ValueError(f"card file {path!r} is not valid JSON ({exc.msg}, line {exc.lineno})") from None
     return card_from_dict(d)

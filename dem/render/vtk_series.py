@@ -21,7 +21,22 @@ from dem.engine import geometry as geo
 from dem.render.walls import box_triangles, cylinder_triangles
 from dem.util.files import write_text
 
-__all__ = ["VtkSeries", "particle_arrays", "wall_mesh", "write_vtu"]
+__all__ = ["VtkSeries", "chain", "particle_arrays", "wall_mesh", "write_vtu"]
+
+
+def chain(*callbacks):
+    """One ``Simulation.run`` callback calling each of ``callbacks`` (None ones skipped) in turn;
+    it stops the run when any of them asks to."""
+    live = [c for c in callbacks if c is not None]
+    if not live:
+        return None
+
+    def call(sim) -> bool:
+        stop = False
+        for c in live:
+            stop = bool(c(sim)) or stop
+        return stop
+    return call
 
 _VTK_VERTEX, _VTK_TRIANGLE = 1, 5
 _TYPES = {np.dtype(np.float64): "Float64", np.dtype(np.int64): "Int64", np.dtype(np.uint8): "UInt8"}
@@ -117,7 +132,8 @@ def wall_mesh(sim):
 
 
 class VtkSeries:
-    """A callback for ``Simulation.run``: writes a frame into ``folder`` every ``every_s`` s."""
+    """A callback for ``Simulation.run``: writes a frame into ``folder`` every ``every_s`` s
+    (simulated). A run resumed from a checkpoint continues the series it finds in ``folder``."""
 
     def __init__(self, folder: str, every_s: float):
         if not (every_s > 0.0 and np.isfinite(every_s)):
@@ -128,8 +144,26 @@ class VtkSeries:
         self._next_due = None
         os.makedirs(folder, exist_ok=True)
 
+    def _resume(self, t: float) -> None:
+        """Keep the frames of an interrupted run up to time ``t`` (s) from its ``series.pvd``."""
+        path = os.path.join(self.folder, "series.pvd")
+        if not os.path.exists(path):
+            return
+        import xml.etree.ElementTree as ET
+
+        try:
+            sets = ET.parse(path).getroot().find("Collection").findall("DataSet")
+        except (ET.ParseError, AttributeError):
+            return
+        times = sorted({float(d.get("timestep")) for d in sets})
+        self.times = [x for x in times if x <= t + 1e-12]
+        if self.times:
+            self._next_due = self.times[-1] + self.every_s
+
     def __call__(self, sim) -> bool:
         t = float(sim.time)
+        if self._next_due is None and not self.times:
+            self._resume(t)
         if self._next_due is None or t >= self._next_due - 1e-9 * self.every_s:
             if self._next_due is None:
                 self._next_due = t

@@ -197,7 +197,8 @@ def _video_recorder(path, bed: Bed | None = None):
 def force_frame(sim, start_x: float, bounds) -> pd.DataFrame:
     """The ``forces.csv`` table of an anchor simulation so far (also of one loaded from an
     interrupted run's checkpoint): time, tool position, forces (N, signs as in the module
-    docstring), drag distance (m), phase, intact bonds."""
+    docstring), torques on the tool about its reference point (N m, world axes, means over each
+    record interval), drag distance (m), phase, intact bonds."""
     ts = sim.timeseries()
     frame = ts[["t_s"]].copy()
     frame["x_m"] = ts["anchor_xx_m"]
@@ -207,6 +208,8 @@ def force_frame(sim, start_x: float, bounds) -> pd.DataFrame:
     frame["lateral_N"] = ts["anchor_Fy_mean_N"]
     frame["holding_instant_N"] = -ts["anchor_Fx_N"]
     frame["perpendicular_instant_N"] = ts["anchor_Fz_N"]
+    for ax in "xyz":    # torque on the tool about its reference point (world frame)
+        frame[f"torque_{ax}_Nm"] = ts[f"anchor_T{ax}_mean_Nm"]
     frame["drag_distance_m"] = np.clip(ts["anchor_xx_m"] - start_x, 0.0, None)
     frame["phase"] = _phase(frame.t_s.to_numpy(), bounds)
     frame["bonds_intact"] = ts["bonds_intact"]
@@ -315,9 +318,11 @@ def _resume_or_start(ckpt: str, bed: Bed, card: Card, spec: ToolSpec, cfg: Ancho
 
 def run_anchor(out_dir: str, bed: Bed | str, card: Card | None = None, tool: ToolSpec | str = "three_rod",
                cfg: AnchorConfig | None = None, threads: int | None = None, progress: bool = True,
-               video: bool = False, plots: bool = True, log=None) -> dict:
+               video: bool = False, plots: bool = True, log=None,
+               vtk_every_s: float | None = None) -> dict:
     """Run the anchor test (resumable, see the module docstring); write forces.csv,
-    summary.json, surface.npz/png, forces.png."""
+    summary.json, surface.npz/png, forces.png; with ``vtk_every_s`` (s, simulated) a ParaView
+    series in ``out_dir/vtk`` (:class:`dem.render.vtk_series.VtkSeries`)."""
     log = log or (lambda msg: sys.stderr.write(msg + "\n"))
     card = card if card is not None else load_card(None)
     cfg = cfg if cfg is not None else AnchorConfig()
@@ -327,6 +332,10 @@ def run_anchor(out_dir: str, bed: Bed | str, card: Card | None = None, tool: Too
         raise ValueError("the bed was filled with another particle set than the card")
     spec = load_tool_spec(tool) if isinstance(tool, str) else tool
     recorder = _video_recorder(os.path.join(out_dir, "anchor.mp4"), bed) if video else None
+    series = None
+    if vtk_every_s is not None:
+        from dem.render.vtk_series import VtkSeries
+        series = VtkSeries(os.path.join(out_dir, "vtk"), vtk_every_s)
     t_wall0 = time.perf_counter()
     hm0, xc, yc = height_map(bed.pos, bed.rad, bed.length, bed.width)
     start_x, surface_z, motion, bounds = plan_motion(bed, cfg, hm0)
@@ -342,7 +351,10 @@ def run_anchor(out_dir: str, bed: Bed | str, card: Card | None = None, tool: Too
     step0 = sim.step
     os.makedirs(out_dir, exist_ok=True)
     t_run = time.perf_counter()
-    _run_with_checkpoints(sim, total_steps, every, ckpt, recorder, progress)
+    from dem.render.vtk_series import chain
+    _run_with_checkpoints(sim, total_steps, every, ckpt, chain(recorder, series), progress)
+    if series is not None:
+        series.write(sim)
     run_s = time.perf_counter() - t_run
     if recorder is not None and hasattr(recorder, "close"):
         recorder.close()

@@ -95,7 +95,8 @@ class HopperConfig:
     ``rest_ke_fraction`` (> 0, of M g d_mean), ``rest_window_s`` (> 0 s), ``max_s`` (> 0 s).
     Fill cache: ``use_cache``, ``cache`` (folder; default ``$REGOLITH_CACHE/hopper``).
     Running: ``threads`` (>= 1 or None), ``progress``; outputs: ``out`` (folder, or None for
-    none), ``video`` (the side-view film; needs ``out``), ``keep_sim`` (the final simulation
+    none), ``video`` (the side-view film; needs ``out``), ``vtk_every_s`` (a ParaView series in
+    ``out/vtk`` every so many simulated s; needs ``out``), ``keep_sim`` (the final simulation
     in the result)."""
 
     opening_m: float = 0.032
@@ -120,6 +121,7 @@ class HopperConfig:
     progress: bool = False
     out: str | None = None
     video: bool = False
+    vtk_every_s: float | None = None
     keep_sim: bool = False
 
     def __post_init__(self):
@@ -144,6 +146,10 @@ class HopperConfig:
             raise ValueError(f"threads must be an integer >= 1 (or None for all), got {self.threads!r}")
         if self.video and self.out is None:
             raise ValueError("video needs an output folder (out)")
+        if self.vtk_every_s is not None:
+            require_positive("vtk_every_s", self.vtk_every_s, "s")
+            if self.out is None:
+                raise ValueError("vtk_every_s needs an output folder (out)")
 
     def fill_params(self) -> dict:
         """The fill's parameters that differ from the seed's (they key the fill cache)."""
@@ -255,15 +261,20 @@ def _run_discharge(sim, cfg: HopperConfig, geom: HopperGeometry, floor_half: flo
                    monitor: DischargeMonitor):
     """Run until the monitor stops it (or ``max_s``), filming when ``cfg.video``; returns the
     film's camera (None without)."""
-    rec = None
+    rec = series = None
     if cfg.video:
         os.makedirs(cfg.out, exist_ok=True)
         rec = make_recorder(cfg.out, geom, floor_half)
         rec(sim)
+    if cfg.vtk_every_s is not None:
+        from dem.render.vtk_series import VtkSeries
+        series = VtkSeries(os.path.join(cfg.out, "vtk"), cfg.vtk_every_s)
+        series(sim)
 
     def callback(s):
-        if rec is not None:
-            rec(s)
+        for watcher in (rec, series):
+            if watcher is not None:
+                watcher(s)
         return monitor(s)
 
     try:
@@ -271,6 +282,8 @@ def _run_discharge(sim, cfg: HopperConfig, geom: HopperGeometry, floor_half: flo
     finally:
         if rec is not None:
             rec.close()
+    if series is not None:
+        series.write(sim)
     return None if rec is None else rec.camera
 
 

@@ -194,7 +194,8 @@ def liggghts_rod(pos, rad, depth: float, o: dict, drag_m: float = DRAG_M):
     try:
         write_data(os.path.join(work, "bed.data"), pos, rad)
         z0 = surface_z(pos, rad) + TIP_GAP
-        write_stl(os.path.join(work, "rod.stl"), rod_triangles((X_ROD, 0.0, z0)))
+        write_stl(os.path.join(work, "rod.stl"), rod_triangles((X_ROD, 0.0, z0), nseg=o.get("rod_nseg", N_SEG),
+                                                               rows=o.get("rod_rows", 12)))
         nin, ndrag = _rod_steps(depth, drag_m)
         var = {"DATA": "bed.data", "STL": "rod.stl", "FORCES": "forces.txt",
                "RELAX": int(round(RELAX_S / DT)), "NIN": nin, "NDRAG": ndrag, "VIN": V_IN,
@@ -263,7 +264,7 @@ def engine_rod(pos, rad, depth: float, o: dict, analytic: bool = False, drag_m: 
     if analytic:
         sim.add_tool_primitive(tool, geo.CYLINDER, geo.cylinder_row((0, 0, 0), (0, 0, 1), L_ROD, R_ROD), w)
     else:
-        tris = rod_triangles()
+        tris = rod_triangles(nseg=o.get("rod_nseg", N_SEG), rows=o.get("rod_rows", 12))
         sim.add_tool_primitive(tool, geo.TRIANGLE, geo.triangle_rows(tris), w, mesh=True)
     sim.set_time_step(DT)
     sim.run(steps=nrel + nin + ndrag)

@@ -35,6 +35,10 @@ def test_tiny_poured_bed_matches_liggghts(monkeypatch):
     o = mod.opts_default()
     lig = mod.bed_metrics(*mod.liggghts_bed(0, o, n=300, pour_s=0.25, settle_s=0.05))
     dem = mod.bed_metrics(*mod.engine_bed(0, o, n=300, pour_s=0.25, settle_s=0.05))
-    # tolerance: see studies/liggghts_anchor/README.md (seed-to-seed scatter of this case)
-    assert abs(dem["n"] - lig["n"]) <= max(3, 0.03 * lig["n"]), (dem, lig)
-    assert dem["phi_bed"] == pytest.approx(lig["phi_bed"], rel=0.03), (dem, lig)
+    # Tolerance from the measured scatter of this case (studies/liggghts_anchor/README.md, seeds
+    # 0-4): per-seed engine-LIGGGHTS differences of phi_bed -7.5 % to +1.3 % (seed 0: -0.9 %), of
+    # the grains kept -9 % to +0 %; means over 5 seeds -2.7 % (phi) and -4 % (grains). A single seed
+    # can therefore only be held to about 8 % / 10 %: this guards gross convention errors (a factor
+    # on cohesion or rolling, a wall law), not a few per cent.
+    assert abs(dem["n"] - lig["n"]) <= 0.10 * lig["n"], (dem, lig)
+    assert dem["phi_bed"] == pytest.approx(lig["phi_bed"], rel=0.08), (dem, lig)

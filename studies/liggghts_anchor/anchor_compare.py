@@ -219,10 +219,10 @@ def surface_z(pos, rad) -> float:
 
 
 # ---------------------------------------------------------------- engine
-def _engine_sim(o: dict, record_every: int = EVERY, threads: int = 1):
+def _engine_sim(o: dict, record_every: int = EVERY, threads: int = 1, damping: float = 0.0):
     from dem import ContactLaw, Material, Simulation, geometry as geo
     sim = Simulation((-HX - 0.002, -HY - 0.002, -0.002), (HX + 0.002, HY + 0.002, Z_TOP),
-                     record_every=record_every, seed=0, threads=threads)
+                     record_every=record_every, seed=0, threads=threads, local_damping=damping)
     g = sim.add_material(Material("grain", density=RHO, youngs=E, poisson=NU))
     w = sim.add_material(Material("wall", rigid=True, youngs=E, poisson=NU))
     sim.set_contact(g, g, ContactLaw("hertz", restitution=E_REST, friction=MU,
@@ -239,7 +239,7 @@ def _engine_sim(o: dict, record_every: int = EVERY, threads: int = 1):
 
 def engine_bed(seed: int, o: dict, n: int = N_POUR, pour_s: float = POUR_S,
                settle_s: float = SETTLE_S):
-    sim, g, _ = _engine_sim(o, record_every=1000)
+    sim, g, _ = _engine_sim(o, record_every=1000, damping=o.get("settle_damping", 0.0))
     pos, rad = lattice(seed, n)
     sim.add_particles(pos, rad, g)
     sim.set_time_step(DT)

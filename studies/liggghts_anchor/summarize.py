@@ -36,16 +36,16 @@ def _ms(v):
 
 
 def beds() -> str:
-    rows = [d for d in _load("bed_*.json") if re.fullmatch(r"bed_(liggghts|dem)_s\d+", d["name"])]
-    out = ["| engine | seeds | grains kept | phi (bed) | phi (core) | Z (core) | sigma_zz by depth 2.5/7.5/12.5/17.5/22.5/27.5 mm (Pa) |",
-           "|---|---|---|---|---|---|---|"]
-    for eng in ("liggghts", "dem"):
-        g = [d for d in rows if d["engine"] == eng]
-        if not g:
-            continue
+    rows = _load("bed_*.json")
+    for d in rows:
+        d["tag"] = re.fullmatch(r"bed_(?:liggghts|dem)_s\d+(.*)", d["name"]).group(1)
+    out = ["| engine | variant | seeds | grains kept | phi (bed) | phi (core) | Z (core) | sigma_zz (Pa) at depth 27.5/22.5/17.5/12.5/7.5/2.5 mm |",
+           "|---|---|---|---|---|---|---|---|"]
+    for eng, tag in sorted({(d["engine"], d["tag"]) for d in rows}, reverse=True):
+        g = [d for d in rows if d["engine"] == eng and d["tag"] == tag]
         m = [d["metrics"] for d in g]
         prof = np.array([list(x["szz_Pa_by_depth"].values()) for x in m]).mean(0)
-        out.append(f"| {eng} | {' '.join(str(d['seed']) for d in g)} | {_ms([x['n'] for x in m])} | "
+        out.append(f"| {eng} | {tag or '-'} | {' '.join(str(d['seed']) for d in g)} | {_ms([x['n'] for x in m])} | "
                    f"{_ms([x['phi_bed'] for x in m])} | {_ms([x['phi_core'] for x in m])} | "
                    f"{_ms([x['coord_core'] for x in m])} | {' / '.join(f'{p:.0f}' for p in prof)} |")
     return "\n".join(out)
@@ -95,7 +95,7 @@ def figures() -> None:
     fig.savefig(os.path.join(HERE, "fig_rod_forces.png"), dpi=90)
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
     for eng, c in (("liggghts", "k"), ("dem", "r")):
-        for d in [d for d in _load(f"bed_{eng}_s*.json") if re.fullmatch(r"bed_\w+_s\d+", d["name"])]:
+        for d in [d for d in _load(f"bed_{eng}_s*.json") if re.fullmatch(r"bed_[a-z]+_s\d+", d["name"])]:
             prof = d["metrics"]["szz_Pa_by_depth"]
             z = [1000 * float(k) for k in prof]
             ax[0].plot(list(prof.values()), z, c + "o-", ms=3, lw=0.8)

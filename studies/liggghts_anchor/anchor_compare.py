@@ -152,7 +152,7 @@ def liggghts_binary() -> str:
 
 def _lig_vars(o: dict) -> dict:
     roll = o["mur"] > 0 or o["mur_wall"] > 0
-    return {"E": E, "NU": NU, "E_REST": E_REST, "MU": MU, "MU_WALL": MU_WALL, "K": o["k"],
+    return {"E": E, "NU": NU, "E_REST": E_REST, "MU": MU, "MU_WALL": o.get("mu_wall", MU_WALL), "K": o["k"],
             "K_WALL": o["k_wall"], "MUR": o["mur"], "MUR_WALL": o["mur_wall"],
             "ROLL": "rolling_friction epsd2" if roll else "",
             "WROLL": "rolling_friction epsd2" if roll else "",
@@ -228,7 +228,7 @@ def _engine_sim(o: dict, record_every: int = EVERY, threads: int = 1, damping: f
     sim.set_contact(g, g, ContactLaw("hertz", restitution=E_REST, friction=MU,
                                      rolling_friction=o["mur"], rolling_model=o["rolling"],
                                      cohesion_energy_density=o["k"]))
-    sim.set_contact(g, w, ContactLaw("hertz", restitution=E_REST, friction=MU_WALL,
+    sim.set_contact(g, w, ContactLaw("hertz", restitution=E_REST, friction=o.get("mu_wall", MU_WALL),
                                      rolling_friction=o["mur_wall"], rolling_model=o["rolling"],
                                      cohesion_energy_density=o["k_wall"]))
     for point, normal in (((0, 0, 0), (0, 0, 1)), ((-HX, 0, 0), (1, 0, 0)), ((HX, 0, 0), (-1, 0, 0)),

@@ -43,7 +43,9 @@ import time
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-ROOT = os.path.abspath(os.path.join(HERE, "..", ".."))
+# DEM_ROOT: run the engine from another checkout (an experimental copy of dem/), e.g. the
+# friction-cap experiment of the README
+ROOT = os.environ.get("DEM_ROOT") or os.path.abspath(os.path.join(HERE, "..", ".."))
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 

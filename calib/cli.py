@@ -92,7 +92,12 @@ def _add_fit(p):
     p.add_argument("--sampler", choices=["tpe", "cmaes", "random"], default="tpe", help="optuna sampler")
     p.add_argument("--param", action="append", default=[], metavar="NAME=LO:HI[:log]",
                    help="override a range, or NAME=fixed to keep the card value; repeatable")
-    p.add_argument("--rolling", action="store_true", help="also search the rolling resistance")
+    p.add_argument("--rolling", action="store_true", help="also search the rolling resistance (--model bonded)")
+    p.add_argument("--model", choices=["bonded", "cohesive"], default="bonded",
+                   help="search-space preset: bonded (contact bonds, friction, stiffness: the seed's) or "
+                        "cohesive (SJKR cohesion, rolling, friction; no bonds), see calib/fit/space.py")
+    p.add_argument("--no-reach-check", action="store_true",
+                   help="skip the corner trials that check, before the study, that the model reaches the target angle")
     p.add_argument("--enqueue", action="append", default=[], metavar="CARD",
                    help="try this card's contact values first (e.g. a previous calibration); repeatable")
 

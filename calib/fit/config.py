@@ -69,6 +69,8 @@ class FitConfig(_StudyAccess):
     sampler: str = "tpe"
     params: list = field(default_factory=list)    #: "NAME=LO:HI[:log]" or "NAME=fixed"
     rolling: bool = False                 #: also search the rolling resistance
+    model: str = "bonded"                 #: search-space preset (calib.fit.space.MODELS)
+    no_reach_check: bool = False          #: skip the corner trials before the study (calib.fit.reach)
     enqueue: list = field(default_factory=list)   #: cards whose contact values are tried first
 
     def check(self) -> "FitConfig":
@@ -81,6 +83,10 @@ class FitConfig(_StudyAccess):
             raise MeasurementError(f"--scale must be one of {', '.join(SCALES)}, got {self.scale!r}")
         if self.sampler not in SAMPLERS:
             raise MeasurementError(f"--sampler must be one of {', '.join(SAMPLERS)}, got {self.sampler!r}")
+        from calib.fit.space import MODELS
+
+        if self.model not in MODELS:
+            raise MeasurementError(f"--model must be one of {', '.join(MODELS)}, got {self.model!r}")
         if self.tolerance <= 0:
             raise MeasurementError(f"--tolerance must be > 0 deg, got {self.tolerance}")
         return self

@@ -129,7 +129,9 @@ def frames_dir(url: str, study: str) -> str:
     return d
 
 
-DEFINITION_KEYS = ("targets_core", "space", "sim", "card_in_contact_free", "sampler")
+DEFINITION_KEYS = ("targets_core", "model", "space", "sim", "card_in_contact_free", "sampler")
+#: what a definition written before a key existed means by it (studies made before --model: bonded)
+_DEFINITION_DEFAULTS = {"model": "bonded"}
 
 
 def create_or_load(storage, study_name: str, definition: dict, sampler, directions=None):
@@ -179,10 +181,11 @@ def load_existing(storage, study_name: str | None):
 
 
 def _first_difference(old: dict, new: dict) -> str | None:
-    labels = {"targets_core": "targets", "space": "search space", "sim": "simulation settings",
+    labels = {"targets_core": "targets", "model": "--model (search-space preset)", "space": "search space", "sim": "simulation settings",
               "card_in_contact_free": "input card (particles, walls)", "sampler": "sampler"}
     for k in DEFINITION_KEYS:
-        if json.dumps(old.get(k), sort_keys=True) != json.dumps(new.get(k), sort_keys=True):
+        dflt = _DEFINITION_DEFAULTS.get(k)
+        if json.dumps(old.get(k, dflt), sort_keys=True) != json.dumps(new.get(k, dflt), sort_keys=True):
             return labels[k]
     return None
 

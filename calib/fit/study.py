@@ -110,7 +110,8 @@ def _definition(cfg: FitConfig, targets, space, sim_cfg, card_in, card_path, mea
     """What identifies the study (a resumed fit must ask the same question) and what a worker needs."""
     from calib.fit.space import space_to_dict
 
-    return {"targets_core": targets.core(), "space": space_to_dict(space), "sim": sim_cfg.to_dict(),
+    return {"targets_core": targets.core(), "model": cfg.model, "space": space_to_dict(space),
+            "sim": sim_cfg.to_dict(),
             "card_in_contact_free": _card_without_contact(card_in), "sampler": cfg.sampler,
             "targets": targets.to_dict(), "card_in": card_in.data, "card_in_path": card_path,
             "measurement": None if meas is None else measurement_summary(meas)}
@@ -127,7 +128,7 @@ def run_fit(cfg: FitConfig) -> int:
     """Create or resume the study of ``cfg`` and run it; returns the exit code (0, or 130 if
     interrupted). Bad input raises :class:`MeasurementError` before any trial runs."""
     from calib.fit.objective import make_objective
-    from calib.fit.space import build_space
+    from calib.fit.space import build_space, model_fixed
     from calib.fit.storage import create_or_load, frames_dir, open_storage, redact, resolve_url
     from calib.fit.targets import build_targets
     from calib.fit.trial import SimConfig, camera_for
@@ -139,12 +140,21 @@ def run_fit(cfg: FitConfig) -> int:
     card_in = _load_card(card_path)
     for path in cfg.enqueue:
         _load_card(path, "--enqueue")
-    space = build_space(cfg.params, cfg.rolling, card_in)
+    space = build_space(cfg.params, cfg.rolling, card_in, cfg.model)
+    fixed = model_fixed(cfg.model, cfg.params)
+    if fixed:   # the preset's fixed values (cohesive: no bonds) are part of the study's input card
+        card_in = card_in.with_values(**fixed)
     targets, meas = build_targets(cfg.video, cfg.opening, cfg.no_flow_opening, cfg.targets,
                                   cfg.targets_file, cfg.tolerance)
-    storage = open_storage(url, cfg.heartbeat_s, cfg.grace_s)   # only once the input is good
     sim_cfg = SimConfig(scale=cfg.scale, seed=cfg.seed, repeats=cfg.repeats, flow_votes=cfg.flow_votes,
                         camera=camera_for(cfg.video, targets.opening_m))
+    reach = None
+    if not cfg.no_reach_check:   # before the storage: a refused fit leaves no study behind
+        from calib.fit.reach import cache_path_for, check_reach
+
+        reach = check_reach(card_in, space, targets, sim_cfg, cfg.model, cache_path_for(url),
+                            log=lambda m: _log(cfg.quiet, m))
+    storage = open_storage(url, cfg.heartbeat_s, cfg.grace_s)   # only once the input is good
     name = cfg.study or f"hopper-{targets.fingerprint()}-{cfg.scale}"
     definition = _definition(cfg, targets, space, sim_cfg, card_in, card_path, meas)
     study, created = create_or_load(storage, name, definition, make_sampler(cfg.sampler, cfg.seed))
@@ -153,6 +163,8 @@ def run_fit(cfg: FitConfig) -> int:
          f"storage {redact(url)}; study {name} ({'new' if created else 'resumed'})")
     _enqueue_cards(study, cfg.enqueue, space)
     study.set_user_attr("budget", cfg.budget())        # what `calib worker` aims at
+    if reach is not None:
+        study.set_user_attr("reach", reach)
     objective = make_objective(card_in, space, targets, sim_cfg, frames_dir(url, name),
                                fold_constraints=(cfg.sampler == "cmaes"))
     interrupted = False

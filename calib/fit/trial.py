@@ -250,7 +250,9 @@ def _analytic(card, targets, cfg, frame_path):
     bond = math.log10(max(c["bond_tensile_N"], 1e-9)) + 0.5 * math.log10(max(c["bond_shear_N"], 1e-9))
     ang = 18.0 + 14.0 * c["friction"] + 2.0 * (bond + 6.0) + 2.0 * math.log10(c.get("kn_N_per_m", 1e4) / 1e4)
     ang += 20.0 * c.get("rolling_friction", 0.0)
-    flowed = c["bond_tensile_N"] < 0.03
+    coh = c.get("cohesion_energy_density_J_per_m3", 0.0)
+    ang += 1e-4 * coh                           # 1e5 J/m3: +10 deg
+    flowed = c["bond_tensile_N"] < 0.03 and coh < 6e4   # cohesion arches the outlet, as in the DEM
     noflow_flowed = c["bond_tensile_N"] < 2e-5
     if frame_path:
         img = np.full((240, 320, 3), 235, np.uint8)

@@ -85,7 +85,7 @@ DEFAULT_MODEL = "bonded"
 #: the reachability check (:mod:`calib.fit.reach`) takes its corners along these
 ANGLE_RAISING = ("friction", "rolling_friction", "cohesion_energy_density_J_per_m3")
 
-_PARAM_RE = re.compile(r"^\s*([a-z_A-Z]+)\s*=\s*(?:(fixed)|([0-9.eE+-]+)\s*:\s*([0-9.eE+-]+)(?:\s*:\s*(log|lin))?)\s*$")
+_PARAM_RE = re.compile(r"^\s*([a-z_A-Z][a-z_A-Z0-9]*)\s*=\s*(?:(fixed)|([0-9.eE+-]+)\s*:\s*([0-9.eE+-]+)(?:\s*:\s*(log|lin))?)\s*$")
 _CONTACT_FIELDS = {"bond_tensile_N", "bond_shear_N", "friction", "kn_N_per_m", "ks_N_per_m",
                    "rolling_friction", "restitution", "cohesion_energy_density_J_per_m3"}
 

@@ -155,7 +155,8 @@ def run_fit(cfg: FitConfig) -> int:
         reach = check_reach(card_in, space, targets, sim_cfg, cfg.model, cache_path_for(url),
                             log=lambda m: _log(cfg.quiet, m))
     storage = open_storage(url, cfg.heartbeat_s, cfg.grace_s)   # only once the input is good
-    name = cfg.study or f"hopper-{targets.fingerprint()}-{cfg.scale}"
+    name = cfg.study or (f"hopper-{targets.fingerprint()}-{cfg.scale}"
+                         + ("" if cfg.model == "bonded" else f"-{cfg.model}"))
     definition = _definition(cfg, targets, space, sim_cfg, card_in, card_path, meas)
     study, created = create_or_load(storage, name, definition, make_sampler(cfg.sampler, cfg.seed))
     _log(cfg.quiet, f"targets: {targets.describe()}")

@@ -9,8 +9,10 @@ what they reach.
 The corners move every angle-raising parameter of the space (``calib.fit.space.ANGLE_RAISING``:
 friction, rolling resistance, SJKR cohesion; for ``--model bonded`` that is friction, with the
 card's bonds and stiffness) together: the *low* corner puts each at its range's low end, the
-*high* corner at its high end; the other parameters keep the card's values. When the high corner
-jams at the opening that must flow, the largest flowing pile is searched by bisection along the
+*high* corner at its high end; the other parameters keep the card's values. A point counts as
+flowing only when it empties the hopper (``EMPTIED_FRACTION`` of the mass out, as the filmed test
+did): a discharge that arches after 10-30 % leaves a small steep pile that is not the filmed
+outcome (the fit's own "flowed" is 10 %). When the high corner jams at the opening that must flow, the largest flowing pile is searched by bisection along the
 diagonal between the corners (``BISECT_STEPS`` trials), since a steeper pile there is only
 reached by a card that still flows.
 
@@ -37,8 +39,9 @@ from types import SimpleNamespace
 
 from calib.errors import MeasurementError
 
-__all__ = ["check_reach", "corner_points", "cache_path_for", "MARGIN_DEG", "BISECT_STEPS"]
+__all__ = ["check_reach", "corner_points", "cache_path_for", "MARGIN_DEG", "BISECT_STEPS", "EMPTIED_FRACTION"]
 
+EMPTIED_FRACTION = 0.9   #: a point "flows" for the reach when this much of the mass left the hopper
 MARGIN_DEG = 2.0     #: fill-to-fill scatter of a single-fill corner angle allowed beyond the tolerance
 BISECT_STEPS = 3     #: trials spent finding the largest flowing pile when the high corner jams
 _CACHE_VERSION = 1
@@ -103,6 +106,8 @@ def _load_cache(path: str) -> dict:
 def _save_cache(path: str, cache: dict) -> None:
     from calib.vision.measure import atomic_write_bytes
 
+    if not os.path.isdir(os.path.dirname(os.path.abspath(path))):
+        return
     try:
         atomic_write_bytes(path, (json.dumps(cache, indent=1, sort_keys=True) + "\n").encode())
     except OSError:
@@ -167,6 +172,10 @@ class _Runner:
         return r
 
 
+def _empties(r: dict) -> bool:
+    return bool(r["flowed"]) and (r.get("discharged_fraction") or 0.0) >= EMPTIED_FRACTION
+
+
 def _pct(v):
     return "-" if v is None else f"{100 * v:.0f}%"
 
@@ -183,14 +192,15 @@ def check_reach(card_in, space, targets, sim_cfg, model: str, cache_path: str, l
     where = f"--model {model} at --scale {sim_cfg.scale}"
     opening = f"{targets.opening_m * 100:g} cm"
     low = run("low corner", points[0][1])
-    if not low["flowed"]:
+    if not _empties(low):
         raise ReachError(f"nothing flows in {where}: even the low corner ({_describe(points[0][1])}) jams at "
                          f"the {opening} opening that must flow; lower the low ends of the ranges "
                          f"(--param NAME=LO:HI) or try --scale paper (studies/hopper_reach/)")
     flowing = [("low corner", points[0][1], low)]
     high = run("high corner", points[1][1])
     jam_note = ""
-    if high["flowed"]:
+    high_empties = _empties(high)
+    if high_empties:
         flowing.append(("high corner", points[1][1], high))
     else:
         t_lo, t_hi = 0.0, 1.0
@@ -198,18 +208,19 @@ def check_reach(card_in, space, targets, sim_cfg, model: str, cache_path: str, l
             t = 0.5 * (t_lo + t_hi)
             vals = _on_diagonal(space, t)
             r = run(f"diagonal t={t:.3g}", vals)
-            if r["flowed"]:
+            if _empties(r):
                 flowing.append((f"diagonal t={t:.3g}", vals, r))
                 t_lo = t
             else:
                 t_hi = t
         jam_note = (f"; the high corner ({_describe(points[1][1])}) jams at the {opening} opening that must "
-                    f"flow, and along the diagonal it jams from {_describe(_on_diagonal(space, t_hi))}")
+                    f"flow (the hopper does not empty), and along the diagonal it jams from "
+                    f"{_describe(_on_diagonal(space, t_hi))}")
     angles = [(r["angle_deg"], label, vals) for label, vals, r in flowing if r["angle_deg"] is not None]
     n = run.n_run
-    n_total = 2 + (0 if high["flowed"] else BISECT_STEPS)
+    n_total = 2 + (0 if high_empties else BISECT_STEPS)
     summary = {"model": model, "scale": sim_cfg.scale, "trials": n_total, "run": n,
-               "wall_s": round(time.perf_counter() - t0, 1), "high_corner_flowed": high["flowed"],
+               "wall_s": round(time.perf_counter() - t0, 1), "high_corner_empties": high_empties,
                "cache": cache_path}
     if not angles:
         log(f"reach: no flowing point left a measurable pile ({n_total} trials); not checking the angle")
@@ -217,7 +228,7 @@ def check_reach(card_in, space, targets, sim_cfg, model: str, cache_path: str, l
     a_min, a_max = min(a for a, _, _ in angles), max(a for a, _, _ in angles)
     summary.update(angle_min_deg=a_min, angle_max_deg=a_max)
     tgt, tol = targets.repose_deg, targets.repose_tol_deg
-    trials_txt = f"from {n_total} {'corner ' if high['flowed'] else ''}trials"
+    trials_txt = f"from {n_total} {'corner ' if high_empties else ''}trials"
     head = (f"target repose angle {tgt:.1f} +- {tol:.1f} deg is outside what --model {model} reaches "
             f"at --scale {sim_cfg.scale} "
             f"({a_min:.1f}-{a_max:.1f} deg {trials_txt}")
@@ -228,9 +239,9 @@ def check_reach(card_in, space, targets, sim_cfg, model: str, cache_path: str, l
             tries.append("--model cohesive")
         if sim_cfg.scale == "quick":
             tries.append("--scale paper")
-        if high["flowed"]:
+        if high_empties:
             tries.append("higher upper ends of " + ", ".join(points[1][1]) + " (--param NAME=LO:HI)")
-        need = ("the high corner flows, so the ranges stop short" if high["flowed"] else
+        need = ("the high corner empties the hopper, so the ranges stop short" if high_empties else
                 f"the steepest flowing pile is at {_describe(steeper[2])}")
         raise ReachError(f"{head}; {need}{jam_note}); try {' or '.join(tries) or 'another card'} "
                          f"(studies/hopper_reach/)")
@@ -239,5 +250,5 @@ def check_reach(card_in, space, targets, sim_cfg, model: str, cache_path: str, l
                          f"low ends of {', '.join(points[0][1])} (--param NAME=LO:HI) (studies/hopper_reach/)")
     log(f"reach: {where} gives {a_min:.1f}-{a_max:.1f} deg {trials_txt} ({n} run, "
         f"{n_total - n} cached; {summary['wall_s']:.1f} s): target {tgt:.1f} +- {tol:.1f} deg is within reach"
-        + (" (the high corner jams: the top of the range is the steepest flowing pile found)" if not high["flowed"] else ""))
+        + (" (the high corner jams: the top of the range is the steepest flowing pile found)" if not high_empties else ""))
     return summary

@@ -69,12 +69,9 @@ def sqlite_path(url: str) -> str | None:
     return None
 
 
-def open_storage(url: str | None, heartbeat_s: int = 60, grace_s: int | None = None, retries: int = 3):
-    import optuna
-    import sqlalchemy
-
-    url = resolve_url(url)
-    p = sqlite_path(url)
+def check_sqlite(url: str) -> None:
+    """The checks of a sqlite storage that write nothing (folder exists, file is SQLite)."""
+    p = sqlite_path(resolve_url(url))
     if p is not None:
         d = os.path.dirname(os.path.abspath(p))
         if not os.path.isdir(d):
@@ -83,6 +80,15 @@ def open_storage(url: str | None, heartbeat_s: int = 60, grace_s: int | None = N
             with open(p, "rb") as fh:
                 if fh.read(16) != b"SQLite format 3\x00":
                     raise StorageError(f"storage file {p!r} is not a SQLite database")
+
+
+def open_storage(url: str | None, heartbeat_s: int = 60, grace_s: int | None = None, retries: int = 3):
+    import optuna
+    import sqlalchemy
+
+    url = resolve_url(url)
+    p = sqlite_path(url)
+    check_sqlite(url)
     engine_kwargs = {}
     if p is None:
         engine_kwargs = {"pool_pre_ping": True, "connect_args": _connect_args(url)}

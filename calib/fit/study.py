@@ -129,7 +129,8 @@ def run_fit(cfg: FitConfig) -> int:
     interrupted). Bad input raises :class:`MeasurementError` before any trial runs."""
     from calib.fit.objective import make_objective
     from calib.fit.space import build_space, model_fixed
-    from calib.fit.storage import create_or_load, frames_dir, open_storage, redact, resolve_url
+    from calib.fit.storage import (check_sqlite, create_or_load, frames_dir, open_storage, redact, resolve_url,
+                                   sqlite_path)
     from calib.fit.targets import build_targets
     from calib.fit.trial import SimConfig, camera_for
 
@@ -148,13 +149,20 @@ def run_fit(cfg: FitConfig) -> int:
                                   cfg.targets_file, cfg.tolerance)
     sim_cfg = SimConfig(scale=cfg.scale, seed=cfg.seed, repeats=cfg.repeats, flow_votes=cfg.flow_votes,
                         camera=camera_for(cfg.video, targets.opening_m))
+    # a bad storage is refused before the corner trials; a sqlite file is created only after them
+    # (a refused fit leaves no study database behind), a server is connected to first
+    storage = None
+    if sqlite_path(url) is None:
+        storage = open_storage(url, cfg.heartbeat_s, cfg.grace_s)
+    check_sqlite(url)
     reach = None
-    if not cfg.no_reach_check:   # before the storage: a refused fit leaves no study behind
+    if not cfg.no_reach_check:
         from calib.fit.reach import cache_path_for, check_reach
 
         reach = check_reach(card_in, space, targets, sim_cfg, cfg.model, cache_path_for(url),
                             log=lambda m: _log(cfg.quiet, m))
-    storage = open_storage(url, cfg.heartbeat_s, cfg.grace_s)   # only once the input is good
+    if storage is None:
+        storage = open_storage(url, cfg.heartbeat_s, cfg.grace_s)   # only once the input is good
     name = cfg.study or (f"hopper-{targets.fingerprint()}-{cfg.scale}"
                          + ("" if cfg.model == "bonded" else f"-{cfg.model}"))
     definition = _definition(cfg, targets, space, sim_cfg, card_in, card_path, meas)

@@ -99,3 +99,37 @@ def test_model_presets_round_trip():
         build_space(model="hertzian")
     with pytest.raises(TargetError, match="already searches rolling"):
         build_space(rolling=True, model="cohesive")
+
+
+def test_partial_discharge_does_not_count_as_flowing(tmp_path, monkeypatch):
+    """A discharge that arches after 22 % leaves a steep small pile (the DEM did: 29 deg at
+    friction 0.65, quick scale): the reach counts only points that empty the hopper."""
+    import calib.fit.trial as trial
+    from calib.errors import MeasurementError
+    from calib.fit.reach import check_reach
+    from calib.fit.space import build_space
+    from calib.fit.targets import TargetSet
+    from dem.io.card import load_card
+
+    def fake(card, targets, cfg, frame_path=None):
+        f = card.data["contact"]["friction"]
+        out = 1.0 if f < 0.6 else (0.22 if f < 0.9 else 0.04)
+        return {"flowed": out > 0.1, "discharged_fraction": out, "vision_deg": 5 + 40 * (f - 0.1) if out > 0.1 else None,
+                "geometric_deg": None, "mass_flow_rate_kg_s": 0.1 if out > 0.1 else 0.0}
+
+    monkeypatch.setattr(trial, "simulate", fake)
+    card, space = load_card(None), build_space(model="bonded")
+    sim = trial.SimConfig(scale="quick")
+    logs = []
+    with pytest.raises(MeasurementError) as e:
+        check_reach(card, space, TargetSet(repose_deg=27.0, repose_tol_deg=2.0), sim, "bonded",
+                    str(tmp_path / "c.json"), log=logs.append)
+    msg = str(e.value)
+    assert "outside what --model bonded reaches at --scale quick (5.0-" in msg and "from 5 trials" in msg
+    assert "does not empty" in msg and "try --model cohesive or --scale paper" in msg
+    assert any("diagonal t=0.5 " in l and "out=22%" in l for l in logs)
+    # the same points come from the cache the second time
+    logs.clear()
+    check_reach(card, space, TargetSet(repose_deg=10.0, repose_tol_deg=2.0), sim, "bonded",
+                str(tmp_path / "c.json"), log=logs.append)
+    assert sum("(cached)" in l for l in logs) == 5 and "within reach" in logs[-1]

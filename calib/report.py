@@ -32,6 +32,9 @@ EXTRA_MEASUREMENT = {
                     "fixes the bond shear strength",
     "friction": "a direct-shear or triaxial test at several normal stresses: the friction angle of the "
                 "failure envelope separates friction from cohesion",
+    "cohesion_energy_density_J_per_m3": "an unconfined-compression or tensile test of the material as "
+                                         "filmed (moisture, fines), or the cohesion intercept of a "
+                                         "shear-box test at low normal stress",
     "rolling_friction": "a rotating-drum (dynamic angle) or a tilting-plane test, which weigh rolling "
                         "resistance differently from a static pile",
 }

@@ -30,7 +30,7 @@ def test_demo_video_true_card_trial(tmp_path):
     calibrated card is tested by the fit itself (``test_demo_fit_quick_default_budget``)."""
     db = tmp_path / "c.db"
     r = calib(["fit", "--video", VIDEO, "--no-flow-opening", "0.013", "--scale", "quick", "--trials", "1",
-               "--repeats", "1", "--enqueue", TRUE_CARD, "--storage", str(db),
+               "--repeats", "1", "--enqueue", TRUE_CARD, "--storage", str(db), "--no-reach-check",
                "--card-out", str(tmp_path / "fitted.json")], tmp_path, timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
     t = _study(db).trials[0]

@@ -178,7 +178,9 @@ def run_fit(cfg: FitConfig) -> int:
                                fold_constraints=(cfg.sampler == "cmaes"))
     interrupted = False
     try:
-        _optimize(study, objective, cfg.budget(), cfg.timeout(), cfg.quiet)
+        # the timeout counts from the fit's start: the corner trials run just now are inside it
+        spent = reach.get("wall_s", 0.0) if reach and reach.get("run") else 0.0
+        _optimize(study, objective, cfg.budget(), max(cfg.timeout() - spent, 1.0), cfg.quiet)
     except KeyboardInterrupt:
         interrupted = True
         sys.stderr.write(f"calib fit: interrupted; {len(finished_trials(study))} finished trials are kept in "

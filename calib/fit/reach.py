@@ -250,5 +250,6 @@ def check_reach(card_in, space, targets, sim_cfg, model: str, cache_path: str, l
                          f"low ends of {', '.join(points[0][1])} (--param NAME=LO:HI) (studies/hopper_reach/)")
     log(f"reach: {where} gives {a_min:.1f}-{a_max:.1f} deg {trials_txt} ({n} run, "
         f"{n_total - n} cached; {summary['wall_s']:.1f} s): target {tgt:.1f} +- {tol:.1f} deg is within reach"
-        + (" (the high corner jams: the top of the range is the steepest flowing pile found)" if not high_empties else ""))
+        + (" (the high corner does not empty the hopper: the top of the range is the steepest emptying pile found)"
+           if not high_empties else ""))
     return summary

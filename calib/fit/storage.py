@@ -69,12 +69,9 @@ def sqlite_path(url: str) -> str | None:
     return None
 
 
-def open_storage(url: str | None, heartbeat_s: int = 60, grace_s: int | None = None, retries: int = 3):
-    import optuna
-    import sqlalchemy
-
-    url = resolve_url(url)
-    p = sqlite_path(url)
+def check_sqlite(url: str) -> None:
+    """The checks of a sqlite storage that write nothing (folder exists, file is SQLite)."""
+    p = sqlite_path(resolve_url(url))
     if p is not None:
         d = os.path.dirname(os.path.abspath(p))
         if not os.path.isdir(d):
@@ -83,6 +80,15 @@ def open_storage(url: str | None, heartbeat_s: int = 60, grace_s: int | None = N
             with open(p, "rb") as fh:
                 if fh.read(16) != b"SQLite format 3\x00":
                     raise StorageError(f"storage file {p!r} is not a SQLite database")
+
+
+def open_storage(url: str | None, heartbeat_s: int = 60, grace_s: int | None = None, retries: int = 3):
+    import optuna
+    import sqlalchemy
+
+    url = resolve_url(url)
+    p = sqlite_path(url)
+    check_sqlite(url)
     engine_kwargs = {}
     if p is None:
         engine_kwargs = {"pool_pre_ping": True, "connect_args": _connect_args(url)}
@@ -129,7 +135,9 @@ def frames_dir(url: str, study: str) -> str:
     return d
 
 
-DEFINITION_KEYS = ("targets_core", "space", "sim", "card_in_contact_free", "sampler")
+DEFINITION_KEYS = ("targets_core", "model", "space", "sim", "card_in_contact_free", "sampler")
+#: what a definition written before a key existed means by it (studies made before --model: bonded)
+_DEFINITION_DEFAULTS = {"model": "bonded"}
 
 
 def create_or_load(storage, study_name: str, definition: dict, sampler, directions=None):
@@ -179,10 +187,11 @@ def load_existing(storage, study_name: str | None):
 
 
 def _first_difference(old: dict, new: dict) -> str | None:
-    labels = {"targets_core": "targets", "space": "search space", "sim": "simulation settings",
+    labels = {"targets_core": "targets", "model": "--model (search-space preset)", "space": "search space", "sim": "simulation settings",
               "card_in_contact_free": "input card (particles, walls)", "sampler": "sampler"}
     for k in DEFINITION_KEYS:
-        if json.dumps(old.get(k), sort_keys=True) != json.dumps(new.get(k), sort_keys=True):
+        dflt = _DEFINITION_DEFAULTS.get(k)
+        if json.dumps(old.get(k, dflt), sort_keys=True) != json.dumps(new.get(k, dflt), sort_keys=True):
             return labels[k]
     return None
 

@@ -110,7 +110,8 @@ def _definition(cfg: FitConfig, targets, space, sim_cfg, card_in, card_path, mea
     """What identifies the study (a resumed fit must ask the same question) and what a worker needs."""
     from calib.fit.space import space_to_dict
 
-    return {"targets_core": targets.core(), "space": space_to_dict(space), "sim": sim_cfg.to_dict(),
+    return {"targets_core": targets.core(), "model": cfg.model, "space": space_to_dict(space),
+            "sim": sim_cfg.to_dict(),
             "card_in_contact_free": _card_without_contact(card_in), "sampler": cfg.sampler,
             "targets": targets.to_dict(), "card_in": card_in.data, "card_in_path": card_path,
             "measurement": None if meas is None else measurement_summary(meas)}
@@ -127,8 +128,9 @@ def run_fit(cfg: FitConfig) -> int:
     """Create or resume the study of ``cfg`` and run it; returns the exit code (0, or 130 if
     interrupted). Bad input raises :class:`MeasurementError` before any trial runs."""
     from calib.fit.objective import make_objective
-    from calib.fit.space import build_space
-    from calib.fit.storage import create_or_load, frames_dir, open_storage, redact, resolve_url
+    from calib.fit.space import build_space, model_fixed
+    from calib.fit.storage import (check_sqlite, create_or_load, frames_dir, open_storage, redact, resolve_url,
+                                   sqlite_path)
     from calib.fit.targets import build_targets
     from calib.fit.trial import SimConfig, camera_for
 
@@ -139,13 +141,30 @@ def run_fit(cfg: FitConfig) -> int:
     card_in = _load_card(card_path)
     for path in cfg.enqueue:
         _load_card(path, "--enqueue")
-    space = build_space(cfg.params, cfg.rolling, card_in)
+    space = build_space(cfg.params, cfg.rolling, card_in, cfg.model)
+    fixed = model_fixed(cfg.model, cfg.params)
+    if fixed:   # the preset's fixed values (cohesive: no bonds) are part of the study's input card
+        card_in = card_in.with_values(**fixed)
     targets, meas = build_targets(cfg.video, cfg.opening, cfg.no_flow_opening, cfg.targets,
                                   cfg.targets_file, cfg.tolerance)
-    storage = open_storage(url, cfg.heartbeat_s, cfg.grace_s)   # only once the input is good
     sim_cfg = SimConfig(scale=cfg.scale, seed=cfg.seed, repeats=cfg.repeats, flow_votes=cfg.flow_votes,
                         camera=camera_for(cfg.video, targets.opening_m))
-    name = cfg.study or f"hopper-{targets.fingerprint()}-{cfg.scale}"
+    # a bad storage is refused before the corner trials; a sqlite file is created only after them
+    # (a refused fit leaves no study database behind), a server is connected to first
+    storage = None
+    if sqlite_path(url) is None:
+        storage = open_storage(url, cfg.heartbeat_s, cfg.grace_s)
+    check_sqlite(url)
+    reach = None
+    if not cfg.no_reach_check:
+        from calib.fit.reach import cache_path_for, check_reach
+
+        reach = check_reach(card_in, space, targets, sim_cfg, cfg.model, cache_path_for(url),
+                            log=lambda m: _log(cfg.quiet, m))
+    if storage is None:
+        storage = open_storage(url, cfg.heartbeat_s, cfg.grace_s)   # only once the input is good
+    name = cfg.study or (f"hopper-{targets.fingerprint()}-{cfg.scale}"
+                         + ("" if cfg.model == "bonded" else f"-{cfg.model}"))
     definition = _definition(cfg, targets, space, sim_cfg, card_in, card_path, meas)
     study, created = create_or_load(storage, name, definition, make_sampler(cfg.sampler, cfg.seed))
     _log(cfg.quiet, f"targets: {targets.describe()}")
@@ -153,11 +172,15 @@ def run_fit(cfg: FitConfig) -> int:
          f"storage {redact(url)}; study {name} ({'new' if created else 'resumed'})")
     _enqueue_cards(study, cfg.enqueue, space)
     study.set_user_attr("budget", cfg.budget())        # what `calib worker` aims at
+    if reach is not None:
+        study.set_user_attr("reach", reach)
     objective = make_objective(card_in, space, targets, sim_cfg, frames_dir(url, name),
                                fold_constraints=(cfg.sampler == "cmaes"))
     interrupted = False
     try:
-        _optimize(study, objective, cfg.budget(), cfg.timeout(), cfg.quiet)
+        # the timeout counts from the fit's start: the corner trials run just now are inside it
+        spent = reach.get("wall_s", 0.0) if reach and reach.get("run") else 0.0
+        _optimize(study, objective, cfg.budget(), max(cfg.timeout() - spent, 1.0), cfg.quiet)
     except KeyboardInterrupt:
         interrupted = True
         sys.stderr.write(f"calib fit: interrupted; {len(finished_trials(study))} finished trials are kept in "

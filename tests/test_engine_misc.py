@@ -280,6 +280,7 @@ def test_each_pair_uses_its_own_material_pairs_law_in_a_mixed_packing():
 
 def test_law_row_reads_the_law_columns_in_their_documented_order():
     from dem.engine.contact import LAW_COLS, law_row
+    from dem.engine.materials import N_COLS
 
-    table = np.random.default_rng(0).random((2, 3, 12))
+    table = np.random.default_rng(0).random((2, 3, N_COLS))
     assert law_row(table, 1, 2) == tuple(table[1, 2, list(LAW_COLS)])

@@ -49,11 +49,19 @@ COL_BOND_SHEAR = 8    # N
 COL_DEFINED = 9     # 1 if a law was given
 COL_TANGENTIAL_DAMP_RATIO = 10  # hertz: ct / cn = sqrt(8 G* / (2 E*))
 COL_ROLL_MODEL = 11  # ROLL_SPRING or ROLL_CONSTANT
-N_COLS = 12
+COL_CAPS = 12       # CAPS_ELASTIC or CAPS_LIGGGHTS
+N_COLS = 13
 
 ROLL_SPRING = 0
 ROLL_CONSTANT = 1
 ROLLING_MODELS = {"spring": ROLL_SPRING, "constant": ROLL_CONSTANT}
+#: how the Coulomb and rolling caps are written (``ContactLaw.caps``): "elastic" (ours:
+#: |Ft| <= mu max(Fn, 0) tested on the whole tangential force, rolling moment <= mu_r R* Fn_elastic)
+#: or "liggghts" (LIGGGHTS 3.8: |Ft| <= mu |Fn| tested on the spring force alone, rolling moment
+#: <= mu_r R* |Fn|, Fn with its dashpot; studies/liggghts_anchor/)
+CAPS_ELASTIC = 0
+CAPS_LIGGGHTS = 1
+CAPS_MODELS = {"elastic": CAPS_ELASTIC, "liggghts": CAPS_LIGGGHTS}
 
 
 @dataclass(frozen=True)
@@ -92,6 +100,7 @@ class ContactLaw:
     cohesion_energy_density: float = 0.0
     bond_tensile_N: float = 0.0
     bond_shear_N: float = 0.0
+    caps: str = "elastic"
 
     def __post_init__(self):
         if self.model not in ("linear", "hertz"):
@@ -109,6 +118,8 @@ class ContactLaw:
         require_nonnegative("cohesion_energy_density", self.cohesion_energy_density, "J/m3")
         require_nonnegative("bond_tensile_N", self.bond_tensile_N, "N")
         require_nonnegative("bond_shear_N", self.bond_shear_N, "N")
+        if self.caps not in CAPS_MODELS:
+            raise ValueError(f"caps must be one of {sorted(CAPS_MODELS)}, got {self.caps!r}")
 
 
 def effective_moduli(a: Material, b: Material) -> tuple[float, float]:
@@ -142,6 +153,7 @@ def law_row(law: ContactLaw, a: Material, b: Material) -> np.ndarray:
     row[COL_MU] = law.friction
     row[COL_MU_ROLL] = law.rolling_friction
     row[COL_ROLL_MODEL] = ROLLING_MODELS[law.rolling_model]
+    row[COL_CAPS] = CAPS_MODELS[law.caps]
     row[COL_COHESION] = law.cohesion_energy_density
     row[COL_BOND_TENSILE] = law.bond_tensile_N
     row[COL_BOND_SHEAR] = law.bond_shear_N

@@ -124,7 +124,7 @@ def _pair_laws(blk, count, work, dt):
         law = (work[blk, _w(lw, t)], work[blk, _w(lw + 1, t)], work[blk, _w(lw + 2, t)],
                work[blk, _w(lw + 3, t)], work[blk, _w(lw + 4, t)], work[blk, _w(lw + 5, t)],
                work[blk, _w(lw + 6, t)], work[blk, _w(lw + 7, t)], work[blk, _w(lw + 8, t)],
-               work[blk, _w(lw + 9, t)], work[blk, _w(lw + 10, t)])
+               work[blk, _w(lw + 9, t)], work[blk, _w(lw + 10, t)], work[blk, _w(lw + 11, t)])
         fn, ftx, fty, ftz, mrx, mry, mrz, sx, sy, sz, rx, ry, rz, bond = contact_law(
             law, delta, nx, ny, nz, work[blk, _w(g + 4, t)],
             work[blk, _w(g + 5, t)], work[blk, _w(g + 6, t)], work[blk, _w(g + 7, t)],

@@ -11,7 +11,7 @@ Schema (version 1; SI units in every key name)::
      "contact": {"model": "linear"|"hertz", "kn_N_per_m", "ks_N_per_m" (linear only),
                  "restitution", "friction", "rolling_friction",
                  "cohesion_energy_density_J_per_m3", "bond_tensile_N", "bond_shear_N",
-                 "bond_gap_tolerance_m"},
+                 "bond_gap_tolerance_m", "caps": "elastic"|"liggghts" (optional, default elastic)},
      "wall": {"friction", "restitution", "rolling_friction",
               "cohesion_energy_density_J_per_m3" (optional, default 0)},
      "tool": {same as "wall"}}
@@ -33,6 +33,11 @@ the circle where the two surfaces cut (it does not enter the friction cap, LIGGG
 * particle on a wall or tool (any primitive, treated as the plane through the contact point), radius
   R, centre at d = R - delta from the surface: ``A = pi (R^2 - d^2) = pi delta (2 R - delta)``.
 
+``contact.caps`` says how the Coulomb and rolling caps are written, for every law of the card:
+"elastic" (the engine's: |Ft| <= mu max(Fn, 0) on the whole tangential force, rolling moment <=
+mu_r R* Fn_elastic) or "liggghts" (LIGGGHTS 3.8's: |Ft| <= mu |Fn| tested on the spring alone,
+rolling moment <= mu_r R* |Fn|, Fn with its dashpot), for a card carried over from LIGGGHTS
+with rolling friction (``studies/liggghts_anchor/``).
 (Before issue 20 the engine used ``pi R* delta``, half of it: a card made for that engine needs
 its cohesion halved to keep its behaviour.)
 """
@@ -63,6 +68,8 @@ _CONTACT_COMMON = {"model", "restitution", "friction", "rolling_friction",
                    "cohesion_energy_density_J_per_m3", "bond_tensile_N", "bond_shear_N",
                    "bond_gap_tolerance_m"}
 _CONTACT_LINEAR = {"kn_N_per_m", "ks_N_per_m"}
+_CONTACT_OPTIONAL = {"caps"}
+_CAPS = ("elastic", "liggghts")
 _SURFACE = {"friction", "restitution", "rolling_friction"}
 _SURFACE_OPTIONAL = {"cohesion_energy_density_J_per_m3"}
 
@@ -119,7 +126,8 @@ class Card:
                           restitution=c["restitution"], friction=c["friction"],
                           rolling_friction=c["rolling_friction"],
                           cohesion_energy_density=c["cohesion_energy_density_J_per_m3"],
-                          bond_tensile_N=c["bond_tensile_N"], bond_shear_N=c["bond_shear_N"])
+                          bond_tensile_N=c["bond_tensile_N"], bond_shear_N=c["bond_shear_N"],
+                          caps=c.get("caps", "elastic"))
 
     def surface_law(self, which: str) -> ContactLaw:
         """Particle-wall (``which='wall'``) or particle-tool law."""
@@ -128,7 +136,8 @@ class Card:
         return ContactLaw(c["model"], kn=c.get("kn_N_per_m"), ks=c.get("ks_N_per_m"),
                           restitution=s["restitution"], friction=s["friction"],
                           rolling_friction=s["rolling_friction"],
-                          cohesion_energy_density=s.get("cohesion_energy_density_J_per_m3", 0.0))
+                          cohesion_energy_density=s.get("cohesion_energy_density_J_per_m3", 0.0),
+                          caps=c.get("caps", "elastic"))
 
     @property
     def bond_gap_tolerance(self) -> float:
@@ -200,7 +209,10 @@ def card_from_dict(d: dict) -> Card:
     model = c.get("model") if isinstance(c, dict) else None
     if model not in ("linear", "hertz"):
         raise ValueError(f"card field contact.model must be 'linear' or 'hertz', got {model!r}")
-    _check_keys("contact", c, _CONTACT_COMMON | (_CONTACT_LINEAR if model == "linear" else set()))
+    _check_keys("contact", c, _CONTACT_COMMON | (_CONTACT_LINEAR if model == "linear" else set()),
+                _CONTACT_OPTIONAL)
+    if c.get("caps", "elastic") not in _CAPS:
+        raise ValueError(f"card field contact.caps must be one of {', '.join(_CAPS)}, got {c['caps']!r}")
     for key in sorted(_CONTACT_COMMON - {"model"}) + (sorted(_CONTACT_LINEAR) if model == "linear" else []):
         _number(f"contact.{key}", c[key])
     checks = [("restitution", lambda v: require_range("restitution", v, 0, 1, True, False)),

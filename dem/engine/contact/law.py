@@ -8,14 +8,15 @@ from dem.engine.contact.cohesion import sjkr_force
 from dem.engine.contact.normal import contact_radius, dashpot_coefficient, elastic_force, hertz_elastic
 from dem.engine.contact.rolling import rolling_moment
 from dem.engine.contact.tangential import coulomb_cap, spring_force, tangential_stiffness
-from dem.engine.materials import (COL_BOND_SHEAR, COL_BOND_TENSILE, COL_COHESION, COL_DAMP, COL_KN,
-                                  COL_KS, COL_MODEL, COL_MU, COL_MU_ROLL, COL_ROLL_MODEL,
-                                  COL_TANGENTIAL_DAMP_RATIO, MODEL_LINEAR, ROLL_CONSTANT)
+from dem.engine.materials import (CAPS_LIGGGHTS, COL_BOND_SHEAR, COL_BOND_TENSILE, COL_CAPS,
+                                  COL_COHESION, COL_DAMP, COL_KN, COL_KS, COL_MODEL, COL_MU,
+                                  COL_MU_ROLL, COL_ROLL_MODEL, COL_TANGENTIAL_DAMP_RATIO,
+                                  MODEL_LINEAR, ROLL_CONSTANT)
 
 #: the columns of the pair table that make up one material pair's law, in the order of the
 #: tuple :func:`contact_law` takes (:func:`law_row`)
 LAW_COLS = (COL_MODEL, COL_KN, COL_KS, COL_DAMP, COL_TANGENTIAL_DAMP_RATIO, COL_BOND_TENSILE,
-            COL_BOND_SHEAR, COL_MU, COL_COHESION, COL_MU_ROLL, COL_ROLL_MODEL)
+            COL_BOND_SHEAR, COL_MU, COL_COHESION, COL_MU_ROLL, COL_ROLL_MODEL, COL_CAPS)
 LAW_SIZE = len(LAW_COLS)
 
 
@@ -27,7 +28,7 @@ def law_row(table, mi, mj):
             table[mi, mj, COL_DAMP], table[mi, mj, COL_TANGENTIAL_DAMP_RATIO],
             table[mi, mj, COL_BOND_TENSILE], table[mi, mj, COL_BOND_SHEAR],
             table[mi, mj, COL_MU], table[mi, mj, COL_COHESION], table[mi, mj, COL_MU_ROLL],
-            table[mi, mj, COL_ROLL_MODEL])
+            table[mi, mj, COL_ROLL_MODEL], table[mi, mj, COL_CAPS])
 
 
 @njit(cache=True, inline="always")
@@ -49,10 +50,11 @@ def contact_law(law, delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, r_eff, inv_rsum,
     law pass, :func:`dem.engine.pair_kernel._pair_laws`; compile the caller with ``error_model="numpy"``: a
     division that may raise is an exit that keeps the loop scalar)."""
     (model, k_normal, k_shear, damp, tangential_damp_ratio, tensile, shear, mu, cohesion,
-     mu_r, roll_model) = law
+     mu_r, roll_model, caps) = law
     # k_normal: linear kn (N/m), hertz E* (Pa); k_shear: linear ks (N/m), hertz G* (Pa)
     linear = model == MODEL_LINEAR
     constant = roll_model == ROLL_CONSTANT
+    peer_caps = caps == CAPS_LIGGGHTS
     intact = bond == BOND_INTACT
     ref = ref if intact else 0.0
     dpos = delta if delta > 0.0 else 0.0
@@ -76,9 +78,11 @@ def contact_law(law, delta, nx, ny, nz, vx, vy, vz, wx, wy, wz, r_eff, inv_rsum,
     bond = BOND_BROKEN if breaks else bond
 
     fn = fn_el - cn * vn
-    ftx, fty, ftz, sx, sy, sz = coulomb_cap(mu, fn, kt, bonded, ftx, fty, ftz, sx, sy, sz)
+    ftx, fty, ftz, sx, sy, sz = coulomb_cap(mu, fn, kt, bonded, ftx, fty, ftz, sx, sy, sz, peer_caps)
+    # the rolling cap's normal force: the elastic part (ours) or |Fn| with its dashpot (LIGGGHTS)
+    fn_roll = abs(fn) if peer_caps else fn_el
     fn -= sjkr_force(cohesion, dpos, r_eff, inv_rsum)
-    mrx, mry, mrz, rx, ry, rz = rolling_moment(mu_r, constant, r_eff, fn_el, kt, dt, wx, wy, wz,
+    mrx, mry, mrz, rx, ry, rz = rolling_moment(mu_r, constant, r_eff, fn_roll, kt, dt, wx, wy, wz,
                                                nx, ny, nz, rx, ry, rz)
 
     # apart and not held by a bond: no force, no history

@@ -34,13 +34,15 @@ def spring_force(kt, ct, sx, sy, sz, nx, ny, nz, vtx, vty, vtz, dt):
 
 
 @njit(cache=True, inline="always")
-def coulomb_cap(mu, fn, kt, bonded, ftx, fty, ftz, sx, sy, sz):
-    """The tangential force and history after the Coulomb cap mu max(fn, 0) (none while
-    ``bonded``): ``(ftx, fty, ftz, sx, sy, sz)``."""
-    cap = mu * (fn if fn > 0.0 else 0.0)
+def coulomb_cap(mu, fn, kt, bonded, ftx, fty, ftz, sx, sy, sz, peer_caps):
+    """The tangential force and history after the Coulomb cap (none while ``bonded``):
+    ``(ftx, fty, ftz, sx, sy, sz)``. Ours: mu max(fn, 0), tested on the whole tangential force;
+    ``peer_caps`` (LIGGGHTS 3.8): mu |fn|, tested on the spring force kt |xi| alone."""
+    cap = mu * (abs(fn) if peer_caps else (fn if fn > 0.0 else 0.0))
     ft2 = ftx * ftx + fty * fty + ftz * ftz
     s2 = sx * sx + sy * sy + sz * sz
-    slip = (not bonded) & (ft2 > cap * cap)
+    tested = kt * kt * s2 if peer_caps else ft2
+    slip = (not bonded) & (tested > cap * cap)
     spring_slip = slip & (s2 > 0.0) & (kt > 0.0)
     g = cap / (kt * math.sqrt(s2)) if spring_slip else 1.0
     sx *= g

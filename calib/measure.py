@@ -38,6 +38,8 @@ from .flow import FlowTracker
 from .perspective import Rectification, rectify
 from .scale import check_scale_args, hopper_rim_width_px, resolve_scale
 from .segment import contrast, illumination_model, segment_pile, to_gray
+from .shadow import ShadowCheck, detect_shadow
+from .flank_checks import FLANK_SCATTER_DEG, check_flanks, widen_uncertainty
 from .video_io import as_bgr, iter_frames, open_video, read_image
 
 __all__ = ["MeasurementResult", "measure_image", "measure_video", "measure_file", "write_audit", "atomic_write_bytes"]
@@ -68,6 +70,9 @@ class MeasurementResult:
     source: str | None = None
     perspective: str | None = None  # perspective correction applied ("vertical+horizontal", ...) or why not
     perspective_correction_deg: float = 0.0  # mean angle change made by the perspective correction
+    shadow_check: str | None = None  # cast-shadow removal (calib.shadow): what was done, or why not
+    flank_checks: dict | None = None  # per flank: edge_contrast, grain_score_inside (calib.flank_checks)
+    warnings: list = field(default_factory=list)  # why the uncertainty was widened, one line each
     # internals for the audit image (not serialised)
     _audit: dict = field(default=None, repr=False, compare=False)
 
@@ -97,19 +102,27 @@ def atomic_write_bytes(path: str, data: bytes) -> None:
         fh.write(data)
 
 
-def _geometry(gray, background, floor, polarity=None, lo=0.2, hi=0.7, rect=None, rect_img=None, perspective=True):
+def _geometry(gray, background, floor, polarity=None, lo=0.2, hi=0.7, rect=None, rect_img=None, perspective=True,
+              colour=None, exclude=None):
     """Segment and fit.  ``rect``: a :class:`calib.perspective.Rectification` to
     reuse; else one is estimated on ``rect_img`` (default ``gray``) when
-    ``perspective`` is true."""
+    ``perspective`` is true.  ``colour``: ``(bgr, background_bgr)``, to find and
+    remove the pile's cast shadow (:mod:`calib.shadow`); ``exclude``: a shadow mask
+    found before (the per-frame fits of a video reuse the final image's)."""
     d = contrast(gray, background)
-    mask, pol, thr = segment_pile(d, floor, polarity)
+    mask, pol, thr = segment_pile(d, floor, polarity, exclude=exclude)
+    shadow = None
+    if colour is not None:
+        shadow = detect_shadow(colour[0], colour[1], gray, background, d, mask, pol, thr, floor)
+        if shadow.shadow.any():
+            mask, pol, thr = segment_pile(d, floor, pol, thresh=thr, exclude=shadow.shadow)
     if rect is None:
         if perspective:
             rect = rectify(gray if rect_img is None else rect_img, floor, mask)
         else:
             rect = Rectification(floor, "off", 0, 0, 0.0, [], [])
     geo = fit_flanks(mask, rect.floor, lo, hi, edge_img=(pol * d).astype(np.float32))
-    return geo, mask, pol, thr, rect, d
+    return geo, mask, pol, thr, rect, d, shadow
 
 
 def _uncorrected_deg(geo: PileGeometry, rect, floor) -> float:
@@ -126,9 +139,23 @@ def _uncorrected_deg(geo: PileGeometry, rect, floor) -> float:
     return 0.5 * (out[0] + out[1])
 
 
-def _result(geo: PileGeometry, floor, pol, scale, source, extra_unc=0.0, rect=None, **kw):
+def _shadow_status(sh: ShadowCheck | None, mask) -> str:
+    if sh is None:
+        return "off"
+    if sh.status == "applied":
+        n = int(np.count_nonzero(sh.shadow))
+        return f"applied: {n} px removed as shadow ({100.0 * n / max(int(np.count_nonzero(mask)), 1):.1f} % " \
+               f"of the pile's area; cue separation {sh.separation:.1f})"
+    return f"{sh.status} (cue separation {sh.separation:.1f})" if sh.status == "no shadow found" else sh.status
+
+
+def _result(geo: PileGeometry, floor, pol, scale, source, extra_unc=0.0, rect=None, checks=None,
+            shadow=None, flank_scatter_deg=FLANK_SCATTER_DEG, **kw):
     L, R = geo.left.angle_deg, geo.right.angle_deg
     unc = math.hypot(0.5 * math.hypot(geo.left_unc_deg, geo.right_unc_deg), extra_unc)
+    warnings = []
+    if checks is not None:
+        unc, warnings, _ = widen_uncertainty(unc, L, R, checks, flank_scatter_deg)
     px_per_m, src = scale
     m = (lambda x: round(x / px_per_m, 6)) if px_per_m else (lambda x: None)
     return MeasurementResult(
@@ -147,76 +174,85 @@ def _result(geo: PileGeometry, floor, pol, scale, source, extra_unc=0.0, rect=No
         source=source,
         perspective=None if rect is None else rect.status,
         perspective_correction_deg=0.0 if rect is None else round(0.5 * (L + R) - _uncorrected_deg(geo, rect, floor), 3),
+        shadow_check=shadow,
+        flank_checks=checks,
+        warnings=warnings,
         **kw,
     )
 
 
 def measure_image(img, px_per_m=None, marker_size_m=None, aruco_dict="DICT_4X4_50",
                   require_scale=False, window=(0.2, 0.7), source=None, perspective=True,
-                  object_width_m=None) -> MeasurementResult:
+                  object_width_m=None, shadows=True, flank_scatter_deg=FLANK_SCATTER_DEG) -> MeasurementResult:
     """Measure the settled pile in one image (``uint8`` grey/BGR/RGB array).
 
     ``perspective``: correct the camera's keystone from the frame's vertical and
     horizontal reference edges (:mod:`calib.perspective`) when there are any.
     ``object_width_m``: outer width of the hopper's top rim, for the scale
-    (:func:`calib.scale.hopper_rim_width_px`)."""
+    (:func:`calib.scale.hopper_rim_width_px`).  ``shadows``: find and remove the
+    pile's cast shadow (:mod:`calib.shadow`; the background's colour is the
+    illumination model of each channel).  ``flank_scatter_deg``: the flank difference
+    beyond which the uncertainty is widened (:mod:`calib.flank_checks`)."""
     check_scale_args(px_per_m, marker_size_m, object_width_m)
     bgr = as_bgr(img)
     gray = to_gray(bgr)
     floor = detect_floor(gray)
     bg = illumination_model(gray, floor)
-    geo, mask, pol, _, rect, d = _geometry(gray, bg, floor, None, *window, perspective=perspective)
+    colour = (bgr, np.dstack([illumination_model(bgr[..., c], floor) for c in range(3)])) if shadows else None
+    geo, mask, pol, thr, rect, d, sh = _geometry(gray, bg, floor, None, *window, perspective=perspective,
+                                                 colour=colour)
+    checks = check_flanks(geo, rect.floor, d, pol, mask, sh)
     scale = resolve_scale(gray, px_per_m, marker_size_m, aruco_dict, require_scale, object_width_m,
                           lambda: hopper_rim_width_px(d, rect.floor, geo.apex_u, geo.height_px))
-    r = _result(geo, floor, pol, scale, source, rect=rect, frames_used=[0, 0], flowed=None, flow_onset_s=None,
+    r = _result(geo, floor, pol, scale, source, rect=rect, checks=checks, shadow=_shadow_status(sh, mask),
+                flank_scatter_deg=flank_scatter_deg, frames_used=[0, 0], flowed=None, flow_onset_s=None,
                 flow_end_s=None, discharge_duration_s=None, discharge_curve=None, fps=None, frame_count=1)
-    r._audit = dict(image=bgr, mask=mask, floor=rect.floor, geo=geo, rect=rect)
+    r._audit = dict(image=bgr, mask=mask, floor=rect.floor, geo=geo, rect=rect,
+                    shadow=None if sh is None else sh.shadow, score=None if sh is None else sh.score)
     return r
 
 
-def measure_video(path, px_per_m=None, marker_size_m=None, aruco_dict="DICT_4X4_50",
-                  require_scale=False, fps=None, window=(0.2, 0.7), n_bg=5, perspective=True,
-                  object_width_m=None) -> MeasurementResult:
-    """Measure a hopper-test video file.  The perspective correction and the
-    hopper rim (``object_width_m``) are measured on the final settled image
-    (empty hopper, no stream), the pile excluded."""
-    check_scale_args(px_per_m, marker_size_m, object_width_m)
+def _read_video(path, n_bg, fps):
+    """One pass over the video: flow tracker, background frames (colour), temporal mean of
+    the settled frames (grey) and a few settled frames kept (colour, evenly spaced)."""
     cap, fps, _ = open_video(path, fps)
     try:
-        tracker = None
-        bg_full = []
-        acc = None
-        n_acc = 0
-        first_acc = 0
-        keep, keep_stride = [], 1
-        last_bgr = None
-        k = -1
+        tracker, bg_full, acc, n_acc, first_acc = None, [], None, 0, 0
+        keep, keep_stride, last_bgr, k = [], 1, None, -1
         for k, fr in enumerate(iter_frames(cap)):
             gray = cv2.cvtColor(fr, cv2.COLOR_BGR2GRAY) if fr.ndim == 3 else fr
             if tracker is None:
                 tracker = FlowTracker(gray.shape, n_bg=n_bg)
             if k < n_bg:
-                bg_full.append(gray)
-            changed = tracker.push(gray)
-            if changed:
-                acc = None
-                keep, keep_stride = [], 1
+                bg_full.append(fr)
+            if tracker.push(gray):
+                acc, keep, keep_stride = None, [], 1
             else:
                 if acc is None:
-                    acc = np.zeros(gray.shape, np.float32)
-                    n_acc = 0
-                    first_acc = k
+                    acc, n_acc, first_acc = np.zeros(gray.shape, np.float32), 0, k
                 cv2.accumulate(gray, acc)
                 n_acc += 1
                 if (k - first_acc) % keep_stride == 0:
-                    keep.append(gray)
+                    keep.append(fr)
                     if len(keep) > 6:
-                        keep = keep[::2]
-                        keep_stride *= 2
+                        keep, keep_stride = keep[::2], keep_stride * 2
             last_bgr = fr
     finally:
         cap.release()
-    n = k + 1
+    return dict(fps=fps, tracker=tracker, bg_full=bg_full, acc=acc, n_acc=n_acc, first_acc=first_acc,
+                keep=keep, last_bgr=last_bgr, n=k + 1)
+
+
+def measure_video(path, px_per_m=None, marker_size_m=None, aruco_dict="DICT_4X4_50",
+                  require_scale=False, fps=None, window=(0.2, 0.7), n_bg=5, perspective=True,
+                  object_width_m=None, shadows=True, flank_scatter_deg=FLANK_SCATTER_DEG) -> MeasurementResult:
+    """Measure a hopper-test video file.  The perspective correction and the
+    hopper rim (``object_width_m``) are measured on the final settled image
+    (empty hopper, no stream), the pile excluded.  ``shadows``: remove the pile's
+    cast shadow against the empty rig's colour background (:mod:`calib.shadow`)."""
+    check_scale_args(px_per_m, marker_size_m, object_width_m)
+    v = _read_video(path, n_bg, fps)
+    n, fps, tracker, acc = v["n"], v["fps"], v["tracker"], v["acc"]
     if n == 0:
         raise InputError(f"video has zero frames: {path}")
     if n < n_bg + 3:
@@ -226,16 +262,21 @@ def measure_video(path, px_per_m=None, marker_size_m=None, aruco_dict="DICT_4X4_
         raise NoFlowError(f"nothing flows: no frame departs from the initial background: {path}")
     if acc is None or end >= n - 1:
         raise FlowNotStoppedError(f"flow has not stopped by the last frame ({n - 1}): no settled pile: {path}")
-    first_acc = max(first_acc, end + 1)
-    bgf = np.median(np.stack(bg_full), 0).astype(np.float32)
-    final = acc / max(n_acc, 1)
+    first_acc = max(v["first_acc"], end + 1)
+    bg3 = np.median(np.stack(v["bg_full"]), 0).astype(np.float32)
+    bgf = bg3 if bg3.ndim == 2 else cv2.cvtColor(bg3, cv2.COLOR_BGR2GRAY)
+    final = acc / max(v["n_acc"], 1)
     floor = detect_floor(bgf)
-    geo, mask, pol, _, rect, _ = _geometry(final, bgf, floor, None, *window, perspective=perspective)
+    colour = (np.mean(np.stack(v["keep"]), 0, dtype=np.float32), bg3) if shadows else None
+    geo, mask, pol, _, rect, d, sh = _geometry(final, bgf, floor, None, *window, perspective=perspective,
+                                               colour=colour)
+    checks = check_flanks(geo, rect.floor, d, pol, mask, sh)
     # frame-to-frame scatter of the mean angle over individual settled frames
     per = []
-    for g in keep:
+    for fr in v["keep"]:
+        g = cv2.cvtColor(fr, cv2.COLOR_BGR2GRAY) if fr.ndim == 3 else fr
         try:
-            gg = _geometry(g, bgf, floor, pol, *window, rect=rect)[0]
+            gg = _geometry(g, bgf, floor, pol, *window, rect=rect, exclude=None if sh is None else sh.shadow)[0]
             per.append(0.5 * (gg.left.angle_deg + gg.right.angle_deg))
         except MeasurementError:
             pass
@@ -247,12 +288,14 @@ def measure_video(path, px_per_m=None, marker_size_m=None, aruco_dict="DICT_4X4_
     scale = resolve_scale(final.astype(np.uint8), px_per_m, marker_size_m, aruco_dict, require_scale,
                           object_width_m, rim_px)
     t, rel = tracker.discharge_curve(mask, fps)
-    r = _result(geo, floor, pol, scale, os.fspath(path), extra_unc=scatter, rect=rect,
+    r = _result(geo, floor, pol, scale, os.fspath(path), extra_unc=scatter, rect=rect, checks=checks,
+                shadow=_shadow_status(sh, mask), flank_scatter_deg=flank_scatter_deg,
                 frames_used=[int(first_acc), int(n - 1)], flowed=True,
                 flow_onset_s=round(onset / fps, 6), flow_end_s=round(end / fps, 6),
                 discharge_duration_s=round((end - onset + 1) / fps, 6),
                 discharge_curve={"t_s": t, "relative": rel}, fps=round(fps, 6), frame_count=int(n))
-    r._audit = dict(image=last_bgr, mask=mask, floor=rect.floor, geo=geo, rect=rect)
+    r._audit = dict(image=v["last_bgr"], mask=mask, floor=rect.floor, geo=geo, rect=rect,
+                    shadow=None if sh is None else sh.shadow, score=None if sh is None else sh.score)
     return r
 
 
@@ -277,6 +320,9 @@ def render_audit(result: MeasurementResult) -> np.ndarray:
     H, W = img.shape[:2]
     over = img.copy()
     over[mask > 0] = (0.5 * over[mask > 0] + np.array([0, 110, 0])).astype(np.uint8)
+    sh = a.get("shadow")
+    if sh is not None and sh.any():  # removed as cast shadow: violet
+        over[sh > 0] = (0.5 * over[sh > 0] + np.array([110, 0, 90])).astype(np.uint8)
     img = over
     lw = max(1, round(max(H, W) / 600))
     fs = max(0.4, max(H, W) / 1800)
@@ -295,20 +341,27 @@ def render_audit(result: MeasurementResult) -> np.ndarray:
         for x, y in xy[sel].astype(int):
             cv2.circle(img, (int(x), int(y)), lw, col, -1)
     for F, name in ((geo.left, "L"), (geo.right, "R")):
+        flagged = any(w.startswith(("left" if name == "L" else "right") + " flank:") for w in result.warnings)
+        col = (0, 0, 255) if flagged else (0, 255, 255)
         (cu, cv), (du, dv) = F.point, F.direction
         ts = np.array([(lo * geo.height_px - 0.4 * geo.height_px - cv) / dv, (hi * geo.height_px + 0.2 * geo.height_px - cv) / dv])
         xs, ys = floor.from_floor_frame(cu + ts * du, cv + ts * dv)
-        cv2.line(img, (int(xs[0]), int(ys[0])), (int(xs[1]), int(ys[1])), (0, 255, 255), lw, cv2.LINE_AA)
+        cv2.line(img, (int(xs[0]), int(ys[0])), (int(xs[1]), int(ys[1])), col, lw, cv2.LINE_AA)
         xm, ym = floor.from_floor_frame(cu, cv)
-        cv2.putText(img, f"{name} {F.angle_deg:.2f} deg", (int(xm) + (-int(170 * fs * 1.5) if name == "L" else 10), int(ym)),
-                    cv2.FONT_HERSHEY_SIMPLEX, fs, (0, 255, 255), lw, cv2.LINE_AA)
+        cv2.putText(img, f"{name} {F.angle_deg:.2f} deg" + (" (flagged)" if flagged else ""),
+                    (int(xm) + (-int(170 * fs * 1.5) if name == "L" else 10), int(ym)),
+                    cv2.FONT_HERSHEY_SIMPLEX, fs, col, lw, cv2.LINE_AA)
     for frac in (lo, hi):
         xs, ys = floor.from_floor_frame(np.array([geo.apex_u - geo.base_width_px * 0.7, geo.apex_u + geo.base_width_px * 0.7]),
                                         np.array([frac, frac]) * geo.height_px)
         cv2.line(img, (int(xs[0]), int(ys[0])), (int(xs[1]), int(ys[1])), (200, 200, 200), 1, cv2.LINE_AA)
     txt = f"repose {result.repose_angle_deg:.2f} +- {result.repose_angle_uncertainty_deg:.2f} deg  tilt {floor.tilt_deg:.2f} deg"
     cv2.putText(img, txt, (10, int(30 * fs * 1.5)), cv2.FONT_HERSHEY_SIMPLEX, fs, (255, 255, 255), lw + 1, cv2.LINE_AA)
-    cv2.putText(img, "green: segmentation  blue: floor  magenta: perspective reference edges  yellow: flank fits  red: excluded tip  orange: excluded toe",
+    for i, w in enumerate(result.warnings):  # why the uncertainty was widened
+        cv2.putText(img, "WARNING: " + w, (10, int((30 + 22 * (i + 1)) * fs * 1.5)), cv2.FONT_HERSHEY_SIMPLEX,
+                    fs * 0.6, (0, 0, 255), lw, cv2.LINE_AA)
+    cv2.putText(img, "green: segmentation  violet: removed as shadow  blue: floor  magenta: perspective edges  "
+                "yellow: flank fits (red: flagged)  red dots: excluded tip  orange: excluded toe",
                 (10, H - 10), cv2.FONT_HERSHEY_SIMPLEX, fs * 0.7, (255, 255, 255), lw, cv2.LINE_AA)
     return img
 

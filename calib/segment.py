@@ -121,8 +121,10 @@ def decide_polarity(d: np.ndarray, v: np.ndarray, band_px: float) -> int:
 
 
 def segment_pile(d: np.ndarray, floor: FloorLine, polarity: int | None = None,
-                 min_contact_frac: float = 0.03, thresh: float | None = None):
-    """Binary pile mask from a contrast image.
+                 min_contact_frac: float = 0.03, thresh: float | None = None,
+                 exclude: np.ndarray | None = None):
+    """Binary pile mask from a contrast image.  ``exclude``: pixels never material
+    (the cast shadow found by :func:`calib.shadow.detect_shadow`).
 
     Returns ``(mask_uint8, polarity, threshold)``; raises :class:`NoPileError`.
     """
@@ -143,6 +145,8 @@ def segment_pile(d: np.ndarray, floor: FloorLine, polarity: int | None = None,
             raise NoPileError("no pile found: no material contrasts with the background above the floor")
         thresh = max(0.5 * float(np.median(fg)), 0.06)
     mask = ((m > thresh) & roi).astype(np.uint8)
+    if exclude is not None:
+        mask[exclude > 0] = 0
     mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8))
     mask &= roi.astype(np.uint8)

@@ -22,8 +22,9 @@ degradations).  With ``h(x)`` the profile height above the floor::
 so the flank angles are exact away from the tip and the toe.
 
 Degradations (:class:`Degradations`), each with a strength parameter, applied
-in this order: lighting gradient and soft shadow (multiplicative, scene
-frame), motion blur of the falling stream, camera tilt and a perspective
+in this order: the pile's own cast shadow on the background and the shading
+of its far flank (:mod:`calib.synthetic_shadow`), lighting gradient and soft
+shadow band (multiplicative, scene frame), motion blur of the falling stream, camera tilt and a perspective
 homography (one warp; optionally also a pinhole camera turned about its
 centre, ``camera_pitch_deg``/``camera_yaw_deg``), Gaussian sensor noise, JPEG
 compression.  Videos add
@@ -41,6 +42,8 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+
+from .synthetic_shadow import cast_shadow_map, self_shade_factor
 
 __all__ = [
     "Scene",
@@ -114,6 +117,16 @@ class Degradations:
     camera_pitch_deg: float = 0.0
     camera_yaw_deg: float = 0.0
     focal_frac: float = 1.0
+    lighting_dir: float = 1.0  # +1: the gradient brightens to the right, -1: to the left
+    # the pile's own cast shadow (:mod:`calib.synthetic_shadow`): depth (fraction of the light
+    # blocked; 0 = off), displacement (fractions of the pile height, dx > 0: shadow right of the
+    # pile, dy > 0: downwards, onto the floor), penumbra (Gaussian sigma / pile height)
+    cast_shadow: float = 0.0
+    cast_shadow_dx: float = 0.3
+    cast_shadow_dy: float = 0.1
+    cast_shadow_soft: float = 0.05
+    cast_shadow_stretch: float = 1.4  # lamp ~45 deg off the camera axis
+    self_shade: float = 0.0  # darkening of the flank turned away from the lamp
 
     @classmethod
     def realistic(cls, **over) -> "Degradations":
@@ -302,11 +315,15 @@ class _Renderer:
         self.rough_x = np.arange(W * 4) / 4.0
         self.rough = rough
         self.bg = bg
+        xs = np.arange(0, W, 0.25)
+        self.apex_x = float(xs[np.argmax(pile_profile(scene, xs))])
+        self.shade = self_shade_factor(W, self.apex_x, 0.1 * scene.pile_height_px(),
+                                       1 if deg.cast_shadow_dx >= 0 else -1, deg.self_shade)[None, :, None]
         # lighting field (scene frame)
         yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
         light = np.ones((H, W), np.float32)
         if deg.lighting:
-            light *= 1.0 + deg.lighting * (0.75 * (2 * xx / W - 1) + 0.25 * (2 * yy / H - 1))
+            light *= 1.0 + deg.lighting * (0.75 * deg.lighting_dir * (2 * xx / W - 1) + 0.25 * (2 * yy / H - 1))
             r2 = ((xx - 0.3 * W) ** 2 + (yy - 0.3 * H) ** 2) / (W * W + H * H)
             light *= 1.0 - deg.lighting * 0.5 * r2
         if deg.shadow:
@@ -329,6 +346,14 @@ class _Renderer:
         if deg.camera_pitch_deg or deg.camera_yaw_deg:
             self.M = camera_rotation_homography(W, H, deg.camera_pitch_deg, deg.camera_yaw_deg,
                                                 deg.focal_frac) @ (np.eye(3) if self.M is None else self.M)
+
+    def _lit_toe(self, scale: float) -> float:
+        """Column of the toe of the flank facing the lamp (the cast shadow's stretch keeps it)."""
+        x = np.arange(0, self.scene.width, 0.5)
+        on = x[pile_profile(self.scene, x, max(scale, 1e-3)) > 0.5]
+        if on.size == 0:
+            return self.apex_x
+        return float(on[0] if self.deg.cast_shadow_dx >= 0 else on[-1])
 
     # ------------------------------------------------------------------
     def frame(self, scale: float, flowing: bool, hopper_fill: float, rng: np.random.Generator) -> np.ndarray:
@@ -364,7 +389,11 @@ class _Renderer:
                 alpha = np.zeros((H, W), np.float32)
                 _fill(alpha, pts, 1.0)
                 a = alpha[..., None]
-                img = img * (1 - a) + self.mat_tex * a
+                if deg.cast_shadow:
+                    sh = cast_shadow_map(alpha, sc.pile_height_px() * scale, fy, self._lit_toe(scale), deg.cast_shadow_dx,
+                                         deg.cast_shadow_dy, deg.cast_shadow_soft, deg.cast_shadow_stretch)
+                    img = img * (1.0 - deg.cast_shadow * sh)[..., None]
+                img = img * (1 - a) + (self.mat_tex * self.shade if deg.self_shade else self.mat_tex) * a
         if flowing and sc.hopper:
             hp = self.hopper
             xc = 0.5 * (hp[2, 0] + hp[3, 0])

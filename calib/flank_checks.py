@@ -8,9 +8,13 @@ cannot:
   contrast in a band 2-6 px inside minus that in a band 2-6 px outside, over the
   median contrast of the whole pile.  The grains' edge against the lit or shadowed
   backdrop keeps a clear step (~0.7-1); the outer edge of a soft shadow taken into
-  the pile has a weak one.  Below ``WEAK_EDGE`` the flank is flagged;
+  the pile has a weak one.  Below ``WEAK_EDGE`` the flank is flagged, unless the
+  hue/texture cue shows grains inside and backdrop outside (a grain score step of
+  at least ``CUE_EDGE``): the grains' edge against a deep shadow is faint in
+  brightness but not in texture;
 * **grain score inside** (when :mod:`calib.shadow` found a usable hue/texture cue):
-  the median grain score in the inside band; below 0.5 the band looks like the
+  the median grain score in the inside band, moved inwards by twice the cue
+  window (the score is blurred by it; the outside band likewise outwards); below 0.5 the band looks like the
   backdrop (a shadow), not like the pile's core;
 * **flank agreement**: the two flanks of a pile poured from a centred outlet differ
   by the material's scatter, a few degrees; more than ``flank_scatter_deg``
@@ -28,13 +32,14 @@ import math
 import cv2
 import numpy as np
 
-from .shadow import MIN_SEPARATION
+from .shadow import MIN_SEPARATION, cue_window
 
 __all__ = ["check_flanks", "widen_uncertainty", "WEAK_EDGE", "FLANK_SCATTER_DEG", "FLAGGED_FLANK_DEG"]
 
 WEAK_EDGE = 0.5  # edge contrast (fraction of the pile's median contrast) below which a flank is weak
 FLANK_SCATTER_DEG = 5.0  # normal difference between the two flanks of a pile from a centred outlet
 FLAGGED_FLANK_DEG = 1.5  # least added uncertainty of the mean for a flagged flank
+CUE_EDGE = 0.5  # grain-score step (inside - outside) that makes a faint edge a grain edge
 
 
 def _band_samples(F, geo, floor, img, offsets):
@@ -53,17 +58,20 @@ def _band_samples(F, geo, floor, img, offsets):
 
 
 def check_flanks(geo, floor, d, pol, mask, shadow) -> dict:
-    """Per flank: ``edge_contrast`` and ``grain_score_inside`` (None without a cue)."""
+    """Per flank: ``edge_contrast``, ``grain_score_inside``/``_outside`` (None without a cue)."""
     e = np.ascontiguousarray(pol * d, np.float32)
     ref = float(np.median(e[mask > 0])) if mask.any() else 1.0
     inside, outside = (-6, -5, -4, -3, -2), (2, 3, 4, 5, 6)
+    off = 2.0 * cue_window(e.shape)  # the score is blurred by its cue window: sample beyond it
     use_score = shadow is not None and shadow.score is not None and shadow.separation >= MIN_SEPARATION
     out = {}
     for side, F in (("left", geo.left), ("right", geo.right)):
         step = _band_samples(F, geo, floor, e, inside) - _band_samples(F, geo, floor, e, outside)
-        gs = _band_samples(F, geo, floor, shadow.score, inside) if use_score else None
+        gs = _band_samples(F, geo, floor, shadow.score, [o - off for o in inside]) if use_score else None
+        go = _band_samples(F, geo, floor, shadow.score, [o + off for o in outside]) if use_score else None
         out[side] = {"edge_contrast": round(step / max(ref, 1e-6), 3),
-                     "grain_score_inside": None if gs is None else round(gs, 3)}
+                     "grain_score_inside": None if gs is None else round(gs, 3),
+                     "grain_score_outside": None if go is None else round(go, 3)}
     return out
 
 
@@ -79,8 +87,10 @@ def widen_uncertainty(unc: float, left_deg: float, right_deg: float, checks: dic
     for side in ("left", "right"):
         c = checks[side]
         why = []
-        if c["edge_contrast"] < WEAK_EDGE:
-            why.append(f"weak edge (contrast step {c['edge_contrast']:.2f} of the pile's)")
+        cue_step = None if c["grain_score_inside"] is None else c["grain_score_inside"] - c["grain_score_outside"]
+        if c["edge_contrast"] < WEAK_EDGE and (cue_step is None or cue_step < CUE_EDGE):
+            why.append(f"weak edge (contrast step {c['edge_contrast']:.2f} of the pile's"
+                       + ("" if cue_step is None else f", grain-score step {cue_step:.2f}") + ")")
         if c["grain_score_inside"] is not None and c["grain_score_inside"] < 0.5:
             why.append(f"the band inside the line looks like the backdrop, not grains "
                        f"(grain score {c['grain_score_inside']:.2f}): a shadow?")

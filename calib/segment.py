@@ -166,10 +166,26 @@ def segment_pile(d: np.ndarray, floor: FloorLine, polarity: int | None = None,
             best, best_len = k, ln
     if best == 0 or best_len < max(8, min_contact_frac * W):
         raise NoPileError("no pile found: no material standing on the floor line")
-    pile = (lab == best).astype(np.uint8)
-    # fill holes: background reachable from outside the pile's bbox
+    pile = _fill_holes((lab == best).astype(np.uint8), v)
+    if exclude is not None:  # a shadow enclosed by pile and floor stays out
+        pile[exclude > 0] = 0
+    return pile, polarity, float(thresh)
+
+
+def _fill_holes(pile: np.ndarray, v: np.ndarray, band_px: float = 1.5) -> np.ndarray:
+    """Fill what the pile and the floor line enclose: a pile has no holes, not even ones open to
+    the floor (the darkest part of a pile's base can fall below the threshold when a cast shadow
+    darkens the background model there).  The band ``v < band_px`` along the floor is a
+    barrier for the flood from outside (the toe meets the floor in it); a hole reaching the band
+    is extended down through it to the floor line."""
     ff = np.pad(pile, 1)
     inv = (1 - ff).astype(np.uint8)
+    band = np.pad(v < band_px, 1, constant_values=False)
+    inv[band] = 0
     cv2.floodFill(inv, None, (0, 0), 0)
-    ff |= inv
-    return ff[1:-1, 1:-1].copy(), polarity, float(thresh)
+    k = np.zeros((2 * int(band_px + 2) + 1, 1), np.uint8)
+    k[: k.shape[0] // 2 + 1] = 1  # dilate downwards only
+    down = cv2.dilate(inv, k, anchor=(0, k.shape[0] // 2)) & band.astype(np.uint8)
+    vv = np.pad(v, 1, constant_values=-1.0)
+    ff |= inv | (down & (vv > -0.5))
+    return ff[1:-1, 1:-1].copy()

@@ -11,9 +11,10 @@ texture.  Grains bring their own.  Two cues, neither of them the brightness, fol
 * **hue change** against the background model: ``q = log(I_c / I_g) - log(B_c / B_g)``
   for c = blue, red (``I`` the image, ``B`` the background, per channel).  A grey
   shadow leaves ``q = 0``; grains of another hue do not;
-* **texture**: ``T = G_w * e^2`` with ``e = I - B exp(G_t * d)`` the grey levels
-  left once the background, darkened by the smooth part of the contrast ``d``, is
-  removed.  In a shadow ``e`` is noise (the backdrop's own texture cancels against a
+* **texture**: ``T = G_w * e^2`` with ``e = I - B exp(med_5(d))`` the grey levels
+  left once the background, darkened by the contrast ``d`` with its fine detail
+  removed (a 5x5 median, which keeps the step of a hard shadow's edge, so an edge
+  is not taken for texture), is removed.  In a shadow ``e`` is noise (the backdrop's own texture cancels against a
   per-pixel background from the empty rig; on a still, with a smooth background, the
   faint backdrop texture stays and is scaled down by the shadow); on grains it is
   the grain texture plus noise.  Linear grey levels, not logarithms: additive sensor
@@ -41,7 +42,7 @@ import numpy as np
 
 from .floor import FloorLine
 
-__all__ = ["ShadowCheck", "detect_shadow", "MIN_SEPARATION"]
+__all__ = ["ShadowCheck", "detect_shadow", "cue_window", "MIN_SEPARATION"]
 
 MIN_SEPARATION = 2.5  # Mahalanobis distance between grain and background cues needed to use them
 
@@ -54,7 +55,8 @@ class ShadowCheck:
     status: str  # "applied", "no shadow found" or "no cue: ..."
 
 
-def _cue_window(shape) -> float:
+def cue_window(shape) -> float:
+    """Gaussian sigma (px) of the cue averaging: 0.3 % of the frame's long side, at least 2 px."""
     return max(2.0, 0.003 * max(shape))
 
 
@@ -65,7 +67,7 @@ def _features(bgr, bg_bgr, gray, bg_gray, d, win):
     qb = (lI[..., 0] - lI[..., 1]) - (lB[..., 0] - lB[..., 1])
     qr = (lI[..., 2] - lI[..., 1]) - (lB[..., 2] - lB[..., 1])
     g = gray.astype(np.float32)
-    e = g - bg_gray.astype(np.float32) * np.exp(cv2.GaussianBlur(d, (0, 0), 1.5))
+    e = g - bg_gray.astype(np.float32) * np.exp(cv2.medianBlur(np.ascontiguousarray(d, np.float32), 5))
     T = np.sqrt(cv2.GaussianBlur(e * e, (0, 0), win))
     f = np.dstack([cv2.GaussianBlur(qb, (0, 0), win), cv2.GaussianBlur(qr, (0, 0), win), T])
     return f.astype(np.float32)
@@ -99,7 +101,7 @@ def _fisher(f, core, ring):
     return score.astype(np.float32), sep
 
 
-def _sharpen(sh, m, e, core):
+def _sharpen(sh, m, e, core, reach):
     """Move the shadow's border onto the intensity step between grains and shadow.
 
     The cue windows (and a codec's coarse colour) blur the score, so the shadow found
@@ -108,7 +110,9 @@ def _sharpen(sh, m, e, core):
     shadow lighter or darker than the grains), the pile's pixels on the shadow's side
     of the mid level between the two, connected to that shadow, are shadow too; a
     shadow as dark as the grains is left as found (its flank is then flagged,
-    :mod:`calib.flank_checks`)."""
+    :mod:`calib.flank_checks`).  The shadow grows by at most ``reach`` px (the cue
+    window's blur), so a part of the pile darker or lighter than its core (its toe, a
+    self-shaded flank) is not taken with it."""
     es = cv2.GaussianBlur(e, (0, 0), 1.0)
     lev_g, lev_s = float(np.median(es[core])), float(np.median(es[sh > 0]))
     if abs(lev_g - lev_s) < 0.2 * abs(lev_g):
@@ -116,6 +120,7 @@ def _sharpen(sh, m, e, core):
     side = np.sign(lev_s - lev_g)
     low = ((side * (es - 0.5 * (lev_g + lev_s)) > 0) & (m > 0)) | (sh > 0)
     low = cv2.morphologyEx(low.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)) | sh
+    low &= cv2.dilate(sh, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * reach + 1, 2 * reach + 1)))
     n, lab = cv2.connectedComponents(low, connectivity=4)
     hit = np.unique(lab[sh > 0])
     return np.isin(lab, hit[hit > 0]).astype(np.uint8)
@@ -137,7 +142,7 @@ def detect_shadow(bgr, bg_bgr, gray, bg_gray, d, mask, pol, thr, floor: FloorLin
     x0, x1 = max(int(xs.min()) - mg, 0), min(int(xs.max()) + mg + 1, W)
     y0, y1 = max(int(ys.min()) - mg, 0), min(int(ys.max()) + mg // 4 + 1, H)
     sl = (slice(y0, y1), slice(x0, x1))
-    win = _cue_window((H, W))
+    win = cue_window((H, W))
     m = mask[sl]
     core, ring, hm = _classes(m, d[sl], pol, thr, floor, x0, y0, win)
     if core.sum() < 30 or ring.sum() < 30:
@@ -155,7 +160,7 @@ def detect_shadow(bgr, bg_bgr, gray, bg_gray, d, mask, pol, thr, floor: FloorLin
     k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
     sh = cv2.morphologyEx(((score < 0.5) & (m > 0)).astype(np.uint8), cv2.MORPH_OPEN, k)
     if sh.any():
-        sh = _sharpen(sh, m, pol * d[sl], core)
+        sh = _sharpen(sh, m, pol * d[sl], core, r + 3)
     out = zero.copy()
     out[sl] = sh
     return ShadowCheck(out, full, sep, "applied" if sh.any() else "no shadow found")

@@ -34,6 +34,11 @@ def _add_measure(p: argparse.ArgumentParser) -> None:
                    help="flank height window as fractions of pile height (default 0.2 0.7)")
     p.add_argument("--no-perspective", action="store_true",
                    help="do not correct the camera's keystone from the frame's vertical/horizontal edges")
+    p.add_argument("--no-shadows", action="store_true",
+                   help="do not look for the pile's cast shadow (hue/texture cues) in the segmentation")
+    p.add_argument("--flank-scatter-deg", type=float, default=None, metavar="DEG",
+                   help="normal difference between the two flanks (deg, default 5); beyond it the "
+                        "uncertainty is widened and a warning given")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--out", metavar="DIR", help="write the audit image and JSON into DIR")
 
@@ -45,7 +50,12 @@ def _run_measure(a: argparse.Namespace) -> int:
     if not (0 <= lo < hi <= 1):
         raise MeasurementError(f"invalid --window {lo} {hi}: need 0 <= LO < HI <= 1")
     kw = dict(px_per_m=a.px_per_m, marker_size_m=a.marker_size_m, object_width_m=a.object_width_m,
-              aruco_dict=a.aruco_dict, require_scale=a.require_scale, window=(lo, hi), perspective=not a.no_perspective)
+              aruco_dict=a.aruco_dict, require_scale=a.require_scale, window=(lo, hi), perspective=not a.no_perspective,
+              shadows=not a.no_shadows)
+    if a.flank_scatter_deg is not None:
+        if not a.flank_scatter_deg > 0:
+            raise MeasurementError(f"invalid --flank-scatter-deg {a.flank_scatter_deg}: need > 0")
+        kw["flank_scatter_deg"] = a.flank_scatter_deg
     if a.video:
         res = measure_file(a.video, "video", fps=a.fps, **kw)
         stem = os.path.splitext(os.path.basename(a.video))[0]
@@ -62,6 +72,8 @@ def _run_measure(a: argparse.Namespace) -> int:
               f"(left {d['repose_angle_left_deg']:.2f}, right {d['repose_angle_right_deg']:.2f})")
         print(f"pile: height {d['pile_height_px']:.1f} px, base {d['pile_base_width_px']:.1f} px"
               + (f" ({d['pile_height_m']:.4f} m, {d['pile_base_width_m']:.4f} m; scale {d['scale_source']})" if d["px_per_m"] else ""))
+        for w in d["warnings"]:
+            print(f"warning: {w}")
         if d["flowed"]:
             print(f"flow: onset {d['flow_onset_s']:.3f} s, end {d['flow_end_s']:.3f} s, "
                   f"duration {d['discharge_duration_s']:.3f} s; frames used {d['frames_used']}")

@@ -16,6 +16,10 @@ cannot:
   the median grain score in the inside band, moved inwards by twice the cue
   window (the score is blurred by it; the outside band likewise outwards); below 0.5 the band looks like the
   backdrop (a shadow), not like the pile's core;
+* **a shadow as dark as the grains beside it**: where :mod:`calib.shadow` removed a
+  shadow whose contrast equals the grains' (no brightness step to put the border
+  on) and more than ``SHADOW_BESIDE`` of the band 2-8 px outside the flank is that
+  shadow, the flank's edge is only as good as the cue's window: flagged;
 * **flank agreement**: the two flanks of a pile poured from a centred outlet differ
   by the material's scatter, a few degrees; more than ``flank_scatter_deg``
   (default ``FLANK_SCATTER_DEG``) is flagged.
@@ -39,6 +43,7 @@ __all__ = ["check_flanks", "widen_uncertainty", "WEAK_EDGE", "FLANK_SCATTER_DEG"
 WEAK_EDGE = 0.5  # edge contrast (fraction of the pile's median contrast) below which a flank is weak
 FLANK_SCATTER_DEG = 5.0  # normal difference between the two flanks of a pile from a centred outlet
 FLAGGED_FLANK_DEG = 1.5  # least added uncertainty of the mean for a flagged flank
+SHADOW_BESIDE = 0.25  # share of the band outside a flank removed as shadow that makes it "beside a shadow"
 CUE_EDGE = 0.5  # grain-score step (inside - outside) that makes a faint edge a grain edge
 
 
@@ -69,9 +74,15 @@ def check_flanks(geo, floor, d, pol, mask, shadow) -> dict:
         step = _band_samples(F, geo, floor, e, inside) - _band_samples(F, geo, floor, e, outside)
         gs = _band_samples(F, geo, floor, shadow.score, [o - off for o in inside]) if use_score else None
         go = _band_samples(F, geo, floor, shadow.score, [o + off for o in outside]) if use_score else None
+        beside = None
+        if shadow is not None and shadow.shadow.any():  # share of the outside band removed as shadow
+            sm = np.ascontiguousarray(shadow.shadow, np.float32)
+            beside = round(float(np.mean([_band_samples(F, geo, floor, sm, [o]) for o in (2, 4, 6, 8)])), 3)
         out[side] = {"edge_contrast": round(step / max(ref, 1e-6), 3),
                      "grain_score_inside": None if gs is None else round(gs, 3),
-                     "grain_score_outside": None if go is None else round(go, 3)}
+                     "grain_score_outside": None if go is None else round(go, 3),
+                     "shadow_beside": beside,
+                     "shadow_as_dark_as_grains": bool(shadow is not None and shadow.as_dark_as_grains)}
     return out
 
 
@@ -91,6 +102,8 @@ def widen_uncertainty(unc: float, left_deg: float, right_deg: float, checks: dic
         if c["edge_contrast"] < WEAK_EDGE and (cue_step is None or cue_step < CUE_EDGE):
             why.append(f"weak edge (contrast step {c['edge_contrast']:.2f} of the pile's"
                        + ("" if cue_step is None else f", grain-score step {cue_step:.2f}") + ")")
+        if c.get("shadow_as_dark_as_grains") and (c.get("shadow_beside") or 0.0) > SHADOW_BESIDE:
+            why.append("the shadow beside it is as dark as the grains: its edge is placed by hue/texture only")
         if c["grain_score_inside"] is not None and c["grain_score_inside"] < 0.5:
             why.append(f"the band inside the line looks like the backdrop, not grains "
                        f"(grain score {c['grain_score_inside']:.2f}): a shadow?")

@@ -311,6 +311,19 @@ def measure_file(path, kind="video", **kw) -> MeasurementResult:
 # ----------------------------------------------------------------------------
 
 
+def _wrap(text: str, width_px: int, scale: float, thick: int) -> list:
+    """Split ``text`` at spaces into lines no wider than ``width_px`` in OpenCV's simplex font."""
+    lines, cur = [], ""
+    for word in text.split(" "):
+        trial = word if not cur else cur + " " + word
+        if cur and cv2.getTextSize(trial, cv2.FONT_HERSHEY_SIMPLEX, scale, thick)[0][0] > width_px:
+            lines.append(cur)
+            cur = word
+        else:
+            cur = trial
+    return lines + [cur] if cur else lines
+
+
 def render_audit(result: MeasurementResult) -> np.ndarray:
     a = result._audit
     if a is None:
@@ -357,12 +370,16 @@ def render_audit(result: MeasurementResult) -> np.ndarray:
         cv2.line(img, (int(xs[0]), int(ys[0])), (int(xs[1]), int(ys[1])), (200, 200, 200), 1, cv2.LINE_AA)
     txt = f"repose {result.repose_angle_deg:.2f} +- {result.repose_angle_uncertainty_deg:.2f} deg  tilt {floor.tilt_deg:.2f} deg"
     cv2.putText(img, txt, (10, int(30 * fs * 1.5)), cv2.FONT_HERSHEY_SIMPLEX, fs, (255, 255, 255), lw + 1, cv2.LINE_AA)
-    for i, w in enumerate(result.warnings):  # why the uncertainty was widened
-        cv2.putText(img, "WARNING: " + w, (10, int((30 + 22 * (i + 1)) * fs * 1.5)), cv2.FONT_HERSHEY_SIMPLEX,
-                    fs * 0.6, (0, 0, 255), lw, cv2.LINE_AA)
-    cv2.putText(img, "green: segmentation  violet: removed as shadow  blue: floor  magenta: perspective edges  "
-                "yellow: flank fits (red: flagged)  red dots: excluded tip  orange: excluded toe",
-                (10, H - 10), cv2.FONT_HERSHEY_SIMPLEX, fs * 0.7, (255, 255, 255), lw, cv2.LINE_AA)
+    y = int(30 * fs * 1.5)
+    for w in result.warnings:  # why the uncertainty was widened, wrapped to the frame's width
+        for line in _wrap("WARNING: " + w, W - 20, fs * 0.6, lw):
+            y += int(22 * fs * 1.5 * 0.8)
+            cv2.putText(img, line, (10, y), cv2.FONT_HERSHEY_SIMPLEX, fs * 0.6, (0, 0, 255), lw, cv2.LINE_AA)
+    legend = _wrap("green: segmentation  violet: removed as shadow  blue: floor  magenta: perspective edges  "
+                   "yellow: flank fits (red: flagged)  red dots: excluded tip  orange: excluded toe", W - 20, fs * 0.7, lw)
+    for i, line in enumerate(legend):
+        cv2.putText(img, line, (10, H - 10 - int(20 * fs * 1.5 * 0.7) * (len(legend) - 1 - i)),
+                    cv2.FONT_HERSHEY_SIMPLEX, fs * 0.7, (255, 255, 255), lw, cv2.LINE_AA)
     return img
 
 

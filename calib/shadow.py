@@ -53,11 +53,12 @@ class ShadowCheck:
     score: np.ndarray | None  # float32 grain score (frame's shape; 0 outside the crop), None without a cue
     separation: float  # Mahalanobis distance of grains from background in the cue space
     status: str  # "applied", "no shadow found" or "no cue: ..."
+    as_dark_as_grains: bool = False  # the removed shadow's contrast is the grains': its border is the cue's only
 
 
 def cue_window(shape) -> float:
-    """Gaussian sigma (px) of the cue averaging: 0.3 % of the frame's long side, at least 2 px."""
-    return max(2.0, 0.003 * max(shape))
+    """Gaussian sigma (px) of the cue averaging: 0.2 % of the frame's long side, at least 1.5 px."""
+    return max(1.5, 0.002 * max(shape))
 
 
 def _features(bgr, bg_bgr, gray, bg_gray, d, win):
@@ -101,6 +102,15 @@ def _fisher(f, core, ring):
     return score.astype(np.float32), sep
 
 
+def _as_dark(lev_g: float, lev_s: float) -> bool:
+    return abs(lev_g - lev_s) < 0.2 * abs(lev_g)
+
+
+def _levels(sh, e, core):
+    es = cv2.GaussianBlur(e, (0, 0), 1.0)
+    return es, float(np.median(es[core])), float(np.median(es[sh > 0]))
+
+
 def _sharpen(sh, m, e, core, reach):
     """Move the shadow's border onto the intensity step between grains and shadow.
 
@@ -113,9 +123,8 @@ def _sharpen(sh, m, e, core, reach):
     :mod:`calib.flank_checks`).  The shadow grows by at most ``reach`` px (the cue
     window's blur), so a part of the pile darker or lighter than its core (its toe, a
     self-shaded flank) is not taken with it."""
-    es = cv2.GaussianBlur(e, (0, 0), 1.0)
-    lev_g, lev_s = float(np.median(es[core])), float(np.median(es[sh > 0]))
-    if abs(lev_g - lev_s) < 0.2 * abs(lev_g):
+    es, lev_g, lev_s = _levels(sh, e, core)
+    if _as_dark(lev_g, lev_s):
         return sh
     side = np.sign(lev_s - lev_g)
     low = ((side * (es - 0.5 * (lev_g + lev_s)) > 0) & (m > 0)) | (sh > 0)
@@ -156,11 +165,13 @@ def detect_shadow(bgr, bg_bgr, gray, bg_gray, d, mask, pol, thr, floor: FloorLin
     if sep < MIN_SEPARATION:
         return ShadowCheck(zero, full, sep, f"no cue: grains and background not told apart by hue or texture "
                                             f"(separation {sep:.1f} < {MIN_SEPARATION})")
-    r = max(2, int(round(2 * win)))
+    r = max(2, int(round(win)))
     k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
     sh = cv2.morphologyEx(((score < 0.5) & (m > 0)).astype(np.uint8), cv2.MORPH_OPEN, k)
+    dark = False
     if sh.any():
+        dark = _as_dark(*_levels(sh, pol * d[sl], core)[1:])
         sh = _sharpen(sh, m, pol * d[sl], core, r + 3)
     out = zero.copy()
     out[sl] = sh
-    return ShadowCheck(out, full, sep, "applied" if sh.any() else "no shadow found")
+    return ShadowCheck(out, full, sep, "applied" if sh.any() else "no shadow found", bool(dark and sh.any()))

@@ -172,20 +172,31 @@ def segment_pile(d: np.ndarray, floor: FloorLine, polarity: int | None = None,
     return pile, polarity, float(thresh)
 
 
-def _fill_holes(pile: np.ndarray, v: np.ndarray, band_px: float = 1.5) -> np.ndarray:
-    """Fill what the pile and the floor line enclose: a pile has no holes, not even ones open to
-    the floor (the darkest part of a pile's base can fall below the threshold when a cast shadow
-    darkens the background model there).  The band ``v < band_px`` along the floor is a
-    barrier for the flood from outside (the toe meets the floor in it); a hole reaching the band
-    is extended down through it to the floor line."""
+def _fill_holes(pile: np.ndarray, v: np.ndarray, band_px: float = 1.5, max_open_frac: float = 0.5) -> np.ndarray:
+    """Fill the pile's holes: those it encloses, and low ones that it encloses together with the
+    floor line (the darkest part of a pile's base can fall below the threshold when a cast
+    shadow darkens the background model there).  For the latter the band ``v < band_px`` along
+    the floor is a barrier to the flood from outside (the toe meets the floor in it); such a
+    hole is filled only when it is at most ``max_open_frac`` of the pile's height tall (the
+    inside of a rig frame standing on the floor, joined to the pile, is not), and it is extended
+    down through the band to the floor line."""
     ff = np.pad(pile, 1)
+    closed = (1 - ff).astype(np.uint8)
+    cv2.floodFill(closed, None, (0, 0), 0)
     inv = (1 - ff).astype(np.uint8)
     band = np.pad(v < band_px, 1, constant_values=False)
     inv[band] = 0
     cv2.floodFill(inv, None, (0, 0), 0)
+    inv &= 1 - closed
+    vv = np.pad(v, 1, constant_values=-1.0)
+    top = float(vv[ff > 0].max()) if ff.any() else 0.0
+    n, lab, st, _ = cv2.connectedComponentsWithStats(inv, connectivity=4)
+    for k in range(1, n):
+        sel = lab == k
+        if float(vv[sel].max()) > max_open_frac * top:
+            inv[sel] = 0
     k = np.zeros((2 * int(band_px + 2) + 1, 1), np.uint8)
     k[: k.shape[0] // 2 + 1] = 1  # dilate downwards only
     down = cv2.dilate(inv, k, anchor=(0, k.shape[0] // 2)) & band.astype(np.uint8)
-    vv = np.pad(v, 1, constant_values=-1.0)
-    ff |= inv | (down & (vv > -0.5))
+    ff |= closed | inv | (down & (vv > -0.5))
     return ff[1:-1, 1:-1].copy()

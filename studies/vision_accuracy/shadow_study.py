@@ -1,6 +1,6 @@
 """Shadow study (issue 21): hopper videos lit from one side, the pile casting its own shadow.
 
-Usage:  python studies/vision_accuracy/shadow_study.py [--quick] [--audit DIR]
+Usage:  python studies/vision_accuracy/shadow_study.py [--quick] [--audit DIR] [--stills]
 
 A seeded set of synthetic videos (``clips()``): flank angles 20-43 deg (the two flanks
 of one pile within 3 deg, as from a centred outlet), the lamp on the left or the
@@ -20,6 +20,8 @@ Writes shadow.csv (one row per clip, flank and setting) next to this script,
 atomically, and prints per setting: mean absolute flank error, worst flank, worst
 unflagged flank, flanks flagged and clips whose uncertainty covers the error.
 ``--quick``: the first 6 clips only.  ``--audit DIR``: write each audit image there.
+``--stills``: instead, the settled frame of each clip as a still (``calib.measure_image``,
+background from the illumination model: no empty-rig frame), written to shadow_stills.csv.
 """
 
 import argparse
@@ -34,9 +36,9 @@ import pandas as pd
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, "..", ".."))
 
-from calib import MeasurementError, measure_video  # noqa: E402
+from calib import MeasurementError, measure_image, measure_video  # noqa: E402
 from calib.measure import atomic_write_bytes, write_audit  # noqa: E402
-from calib.synthetic import Degradations, Scene, write_video  # noqa: E402
+from calib.synthetic import Degradations, Scene, render_still, write_video  # noqa: E402
 
 
 def clips(n=24, seed=21):
@@ -68,7 +70,7 @@ def clips(n=24, seed=21):
 def measure_clip(path, t, name, shadows, audit_dir=None):
     rows = []
     try:
-        r = measure_video(path, shadows=shadows)
+        r = measure_video(path, shadows=shadows) if isinstance(path, str) else measure_image(path, shadows=shadows)
         if audit_dir:
             write_audit(r, audit_dir, f"{name}_{'on' if shadows else 'off'}")
         res = {"left": r.repose_angle_left_deg, "right": r.repose_angle_right_deg}
@@ -105,10 +107,20 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--audit", default=None)
+    ap.add_argument("--stills", action="store_true")
     a = ap.parse_args()
     d = tempfile.mkdtemp()
     rows = []
     todo = clips()[:6] if a.quick else clips()
+    if a.stills:
+        for name, sc, deg, fps, ext in todo:
+            img, t = render_still(sc, deg)
+            for shadows in (True, False):
+                rows += measure_clip(img, t, name, shadows, a.audit)
+        df = pd.DataFrame(rows)
+        atomic_write_bytes(os.path.join(HERE, "shadow_stills.csv"), df.to_csv(index=False, float_format="%.4f").encode())
+        print(summarise(df).to_string(index=False, float_format=lambda x: f"{x:.2f}"))
+        return 0
     for name, sc, deg, fps, ext in todo:
         p = os.path.join(d, name + ext)
         t = write_video(p, sc, deg, fps=fps, n_frames=48, onset_frame=8, end_frame=30)

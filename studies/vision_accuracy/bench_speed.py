@@ -23,15 +23,17 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--keep", default=None, help="path to keep the generated video")
     ap.add_argument("--shadow", action="store_true", help="a cast shadow beside the right flank")
+    ap.add_argument("--reuse", action="store_true", help="with --keep: reuse the kept video if it exists")
     a = ap.parse_args()
     sh = dict(cast_shadow=0.5, cast_shadow_dx=0.1, cast_shadow_dy=0.2, cast_shadow_soft=0.06,
               cast_shadow_stretch=1.4, lighting_dir=-1.0, self_shade=0.15) if a.shadow else {}
     d = tempfile.mkdtemp()
     path = a.keep or os.path.join(d, "bench_1080p30_10s.mp4")
     t0 = time.perf_counter()
-    write_video(path, Scene(width=1920, height=1080, angle_left_deg=31, angle_right_deg=35, rig=True),
-                Degradations(tilt_deg=2.0, lighting=0.3, noise_sigma=4.0, **sh), fps=30, n_frames=300,
-                onset_frame=30, end_frame=200)
+    if not (a.reuse and a.keep and os.path.exists(path)):
+        write_video(path, Scene(width=1920, height=1080, angle_left_deg=31, angle_right_deg=35, rig=True),
+                    Degradations(tilt_deg=2.0, lighting=0.3, noise_sigma=4.0, **sh), fps=30, n_frames=300,
+                    onset_frame=30, end_frame=200)
     tg = time.perf_counter() - t0
     t0 = time.perf_counter()
     r = measure_video(path)

@@ -38,8 +38,13 @@ def main():
     t0 = time.perf_counter()
     r = measure_video(path)
     tm = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    measure_video(path, shadows=False)  # the same without the shadow stage (its cost, same load)
+    t_off = time.perf_counter() - t0
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cpus, python {platform.python_version()}")
-    print(f"generate: {tg:.1f} s;  measure 300 frames 1080p: {tm:.2f} s  (limit 10 s)")
+    print(f"load average at the end: {os.getloadavg()[0]:.1f}")
+    print(f"generate: {tg:.1f} s;  measure 300 frames 1080p: {tm:.2f} s  (limit 10 s); "
+          f"without the shadow stage: {t_off:.2f} s")
     print(f"angle {r.repose_angle_deg:.2f} (L {r.repose_angle_left_deg:.2f} / R {r.repose_angle_right_deg:.2f}), "
           f"onset {r.flow_onset_s:.3f} s end {r.flow_end_s:.3f} s")
     print(f"shadow check: {r.shadow_check}; warnings: {r.warnings}")

@@ -212,6 +212,14 @@ def measure_image(img, px_per_m=None, marker_size_m=None, aruco_dict="DICT_4X4_5
     return r
 
 
+def _median_frames(frames) -> np.ndarray:
+    """Per-pixel median (float32) of a few frames; an odd count by partition (no float64 copy)."""
+    st = np.stack(frames)
+    if len(frames) % 2:
+        return np.partition(st, len(frames) // 2, axis=0)[len(frames) // 2].astype(np.float32)
+    return np.median(st, 0).astype(np.float32)
+
+
 def _read_video(path, n_bg, fps):
     """One pass over the video: flow tracker, background frames (colour), temporal mean of
     the settled frames (grey) and a few settled frames kept (colour, evenly spaced)."""
@@ -263,7 +271,7 @@ def measure_video(path, px_per_m=None, marker_size_m=None, aruco_dict="DICT_4X4_
     if acc is None or end >= n - 1:
         raise FlowNotStoppedError(f"flow has not stopped by the last frame ({n - 1}): no settled pile: {path}")
     first_acc = max(v["first_acc"], end + 1)
-    bg3 = np.median(np.stack(v["bg_full"]), 0).astype(np.float32)
+    bg3 = _median_frames(v["bg_full"])
     bgf = bg3 if bg3.ndim == 2 else cv2.cvtColor(bg3, cv2.COLOR_BGR2GRAY)
     final = acc / max(v["n_acc"], 1)
     floor = detect_floor(bgf)

@@ -147,3 +147,11 @@ def test_study_clips_within_1p5_or_flagged(tmp_path, i):
     for side in ("left", "right"):
         err = getattr(r, f"repose_angle_{side}_deg") - t[f"repose_angle_{side}_deg"]
         assert abs(err) <= 1.5 or _flagged(r, side), (name, side, err)
+
+
+def test_median_frames_equals_numpy_median():
+    from calib.measure import _median_frames
+    rng = np.random.default_rng(4)
+    for n in (5, 4):
+        f = [rng.integers(0, 256, (6, 7, 3), dtype=np.uint8) for _ in range(n)]
+        assert np.array_equal(_median_frames(f), np.median(np.stack(f), 0).astype(np.float32))

@@ -15,7 +15,7 @@ Method (affine rectification from two vanishing points; Hartley & Zisserman,
 *Multiple View Geometry*, 2nd ed., sec. 2.7.2 and 8.6)
 ---------------------------------------------------------------------------
 1. **Reference edges.**  The floor detector's RANSAC + sub-pixel refinement
-   (:func:`calib.floor.detect_lines`) finds the long straight edges of the
+   (:func:`calib.vision.floor.detect_lines`) finds the long straight edges of the
    frame, excluding the pile (its dilated mask):
 
    * *verticals* -- edges within ``MAX_DEV_DEG`` of the floor's normal, at

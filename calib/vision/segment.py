@@ -121,8 +121,10 @@ def decide_polarity(d: np.ndarray, v: np.ndarray, band_px: float) -> int:
 
 
 def segment_pile(d: np.ndarray, floor: FloorLine, polarity: int | None = None,
-                 min_contact_frac: float = 0.03, thresh: float | None = None):
-    """Binary pile mask from a contrast image.
+                 min_contact_frac: float = 0.03, thresh: float | None = None,
+                 exclude: np.ndarray | None = None):
+    """Binary pile mask from a contrast image.  ``exclude``: pixels never material
+    (the cast shadow found by :func:`calib.vision.shadow.detect_shadow`).
 
     Returns ``(mask_uint8, polarity, threshold)``; raises :class:`NoPileError`.
     """
@@ -143,6 +145,8 @@ def segment_pile(d: np.ndarray, floor: FloorLine, polarity: int | None = None,
             raise NoPileError("no pile found: no material contrasts with the background above the floor")
         thresh = max(0.5 * float(np.median(fg)), 0.06)
     mask = ((m > thresh) & roi).astype(np.uint8)
+    if exclude is not None:
+        mask[exclude > 0] = 0
     mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8))
     mask &= roi.astype(np.uint8)
@@ -162,10 +166,37 @@ def segment_pile(d: np.ndarray, floor: FloorLine, polarity: int | None = None,
             best, best_len = k, ln
     if best == 0 or best_len < max(8, min_contact_frac * W):
         raise NoPileError("no pile found: no material standing on the floor line")
-    pile = (lab == best).astype(np.uint8)
-    # fill holes: background reachable from outside the pile's bbox
+    pile = _fill_holes((lab == best).astype(np.uint8), v)
+    if exclude is not None:  # a shadow enclosed by pile and floor stays out
+        pile[exclude > 0] = 0
+    return pile, polarity, float(thresh)
+
+
+def _fill_holes(pile: np.ndarray, v: np.ndarray, band_px: float = 1.5, max_open_frac: float = 0.5) -> np.ndarray:
+    """Fill the pile's holes: those it encloses, and low ones that it encloses together with the
+    floor line (the darkest part of a pile's base can fall below the threshold when a cast
+    shadow darkens the background model there).  For the latter the band ``v < band_px`` along
+    the floor is a barrier to the flood from outside (the toe meets the floor in it); such a
+    hole is filled only when it is at most ``max_open_frac`` of the pile's height tall (the
+    inside of a rig frame standing on the floor, joined to the pile, is not), and it is extended
+    down through the band to the floor line."""
     ff = np.pad(pile, 1)
+    closed = (1 - ff).astype(np.uint8)
+    cv2.floodFill(closed, None, (0, 0), 0)
     inv = (1 - ff).astype(np.uint8)
+    band = np.pad(v < band_px, 1, constant_values=False)
+    inv[band] = 0
     cv2.floodFill(inv, None, (0, 0), 0)
-    ff |= inv
-    return ff[1:-1, 1:-1].copy(), polarity, float(thresh)
+    inv &= 1 - closed
+    vv = np.pad(v, 1, constant_values=-1.0)
+    top = float(vv[ff > 0].max()) if ff.any() else 0.0
+    n, lab, st, _ = cv2.connectedComponentsWithStats(inv, connectivity=4)
+    for k in range(1, n):
+        sel = lab == k
+        if float(vv[sel].max()) > max_open_frac * top:
+            inv[sel] = 0
+    k = np.zeros((2 * int(band_px + 2) + 1, 1), np.uint8)
+    k[: k.shape[0] // 2 + 1] = 1  # dilate downwards only
+    down = cv2.dilate(inv, k, anchor=(0, k.shape[0] // 2)) & band.astype(np.uint8)
+    ff |= closed | inv | (down & (vv > -0.5))
+    return ff[1:-1, 1:-1].copy()

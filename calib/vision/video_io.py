@@ -3,8 +3,8 @@
 ``open_video`` validates the file and returns a :class:`cv2.VideoCapture`
 plus its metadata; ``iter_frames`` yields BGR ``uint8`` frames.  Any array
 source (e.g. frames rendered in memory by the future DEM renderer) can be
-measured directly with :func:`calib.measure.measure_image` /
-:func:`calib.measure.measure_frames` instead.
+measured directly with :func:`calib.vision.measure.measure_image` /
+:func:`calib.vision.measure.measure_frames` instead.
 """
 
 from __future__ import annotations

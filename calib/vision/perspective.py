@@ -149,26 +149,10 @@ def _vanishing_point(segs, weights, c, S, protect_first=False):
         keep.pop(j)
 
 
-def rectify(gray: np.ndarray, floor: FloorLine, mask: np.ndarray | None = None) -> Rectification:
-    """Estimate the perspective correction; returns a :class:`Rectification`
-    whose ``floor`` maps image pixels to the corrected floor frame (or is the
-    plain floor line when no correction is possible)."""
-    g = np.asarray(gray, np.float32)
+def _reference_edges(g, floor, e0, n0, exclude, height):
+    """Step 1: the floor and the long near-horizontal edges above it (``hsegs``, weights
+    ``hw``), and the long near-vertical edges standing on it (``vsegs``, ``vw``)."""
     H, W = g.shape
-    exclude = None
-    ref_x = 0.5 * W
-    if mask is not None and np.any(mask):
-        k = max(3, int(0.02 * max(H, W)) | 1)
-        exclude = cv2.dilate(np.asarray(mask, np.uint8), np.ones((k, k), np.uint8))
-        ys, xs = np.nonzero(mask)
-        ref_x = float(xs.mean())
-    e0 = np.array([1.0, floor.b]) / np.hypot(1.0, floor.b)  # floor direction (image, +x)
-    n0 = np.array([e0[1], -e0[0]])  # floor normal, pointing up (image y points down)
-
-    def height(p):  # height above the floor line, px
-        return (floor.y_at(p[0]) - p[1]) * e0[0]
-
-    # ---- 1. reference edges
     hsegs = [(np.array([0.0, floor.y_at(0.0)]), np.array([W - 1.0, floor.y_at(W - 1.0)]))]
     hw = [FLOOR_WEIGHT * W]
     for L in detect_lines(g, max_lines=6, exclude=exclude, max_side=480, iters=300):
@@ -191,10 +175,12 @@ def rectify(gray: np.ndarray, floor: FloorLine, mask: np.ndarray | None = None) 
             continue
         vsegs.append((p, q))
         vw.append(float(np.hypot(*(q - p))))
+    return hsegs, hw, vsegs, vw
 
-    c = np.array([0.5 * W, 0.5 * H])
-    S = 0.5 * max(W, H)
-    # ---- 2. vanishing points (pixel homogeneous coordinates)
+
+def _vanishing_points(hsegs, hw, vsegs, vw, e0, n0, c, S, W):
+    """Step 2: the vertical and horizontal vanishing points (pixel homogeneous coordinates;
+    the floor's own directions when too few edges agree) and the edges that made them."""
     v_vert = np.r_[n0, 0.0]
     n_vert = 0
     used_v = []
@@ -214,6 +200,33 @@ def rectify(gray: np.ndarray, floor: FloorLine, mask: np.ndarray | None = None) 
             v_hor = v
             n_hor = len(keep) - 1
             used_h = [hsegs[i] for i in keep[1:]]
+    return v_vert, n_vert, used_v, v_hor, n_hor, used_h
+
+
+def rectify(gray: np.ndarray, floor: FloorLine, mask: np.ndarray | None = None) -> Rectification:
+    """Estimate the perspective correction; returns a :class:`Rectification`
+    whose ``floor`` maps image pixels to the corrected floor frame (or is the
+    plain floor line when no correction is possible)."""
+    g = np.asarray(gray, np.float32)
+    H, W = g.shape
+    exclude = None
+    ref_x = 0.5 * W
+    if mask is not None and np.any(mask):
+        k = max(3, int(0.02 * max(H, W)) | 1)
+        exclude = cv2.dilate(np.asarray(mask, np.uint8), np.ones((k, k), np.uint8))
+        ys, xs = np.nonzero(mask)
+        ref_x = float(xs.mean())
+    e0 = np.array([1.0, floor.b]) / np.hypot(1.0, floor.b)  # floor direction (image, +x)
+    n0 = np.array([e0[1], -e0[0]])  # floor normal, pointing up (image y points down)
+
+    def height(p):  # height above the floor line, px
+        return (floor.y_at(p[0]) - p[1]) * e0[0]
+
+    hsegs, hw, vsegs, vw = _reference_edges(g, floor, e0, n0, exclude, height)
+
+    c = np.array([0.5 * W, 0.5 * H])
+    S = 0.5 * max(W, H)
+    v_vert, n_vert, used_v, v_hor, n_hor, used_h = _vanishing_points(hsegs, hw, vsegs, vw, e0, n0, c, S, W)
     if n_vert == 0 and n_hor == 0:
         return Rectification(floor, "none: no vertical or horizontal reference edge besides the floor",
                              0, 0, 0.0, [], [])

@@ -126,14 +126,9 @@ def _crossing(prof: np.ndarray, lo: float | None = None, n_plateau: int = 3):
     return (j - 1) + (lev - a) / (b - a) if b != a else j - 0.5
 
 
-def hopper_rim_width_px(contrast_img: np.ndarray, floor, apex_u: float, apex_v: float) -> float:
-    """Width of the hopper's top rim in floor-frame pixels (see :func:`resolve_scale`).
-
-    ``contrast_img``: relative contrast of the frame against a background model in
-    which the hopper is *not* part of the background (the still-image illumination
-    model); ``floor``: the (perspective-corrected) floor frame; ``apex_u, apex_v``:
-    the pile's apex in that frame.  Raises :class:`ScaleNotFoundError`."""
-    what = "scale not found (--object-width-m)"
+def _upright_above_apex(contrast_img, floor, apex_u: float, apex_v: float, what: str):
+    """Step 0: the frame above the apex resampled upright in the floor frame (1 unit = 1 px at
+    the pile): ``(R, valid, jc)``, jc the apex column."""
     d = np.asarray(contrast_img, np.float32)
     H, W = d.shape
     # 0. upright resampling of the frame above the apex in the floor frame (1 unit = 1 px at the pile)
@@ -153,23 +148,31 @@ def hopper_rim_width_px(contrast_img: np.ndarray, floor, apex_u: float, apex_v: 
     jc = int(round(apex_u - u_lo))
     if not (3 <= jc < nu - 3):
         raise ScaleNotFoundError(f"{what}: the pile's axis is at the frame border")
-    # 1. the hopper: above the apex, the first sharp-edged run contrasting with the wall (a soft
-    #    shadow edge does not qualify), on the apex column or, if none there (asymmetric pile,
-    #    apex off the outlet), on the nearest column that has one
-    def first_run(j):
-        ax = np.median(R[:, max(j - 2, 0) : j + 3], axis=1)[::-1]  # from the apex upward
-        noise = 1.4826 * float(np.median(np.abs(np.diff(ax)))) + 1e-6
-        strong = np.abs(ax) > max(0.12, 8.0 * noise)
-        for i in range(4, len(strong) - 5):
-            if strong[i : i + 5].all() and not strong[i - 1]:
-                if abs(ax[i + 2] - ax[i - 3]) >= 0.6 * abs(ax[i + 2]):  # risen within ~5 px: a sharp edge
-                    return i, ax
-        return None, ax
+    return R, valid, jc
 
+
+def _first_run(R, j):
+    """The first sharp-edged run contrasting with the wall above the apex on column ``j``:
+    ``(row index from the apex upward or None, the column's profile upward)``."""
+    ax = np.median(R[:, max(j - 2, 0) : j + 3], axis=1)[::-1]  # from the apex upward
+    noise = 1.4826 * float(np.median(np.abs(np.diff(ax)))) + 1e-6
+    strong = np.abs(ax) > max(0.12, 8.0 * noise)
+    for i in range(4, len(strong) - 5):
+        if strong[i : i + 5].all() and not strong[i - 1]:
+            if abs(ax[i + 2] - ax[i - 3]) >= 0.6 * abs(ax[i + 2]):  # risen within ~5 px: a sharp edge
+                return i, ax
+    return None, ax
+
+
+def _hopper_column(R, jc: int, what: str):
+    """Step 1: the hopper above the apex, on the apex column or, if none there (asymmetric
+    pile, apex off the outlet), on the nearest column that has one (a soft shadow edge does
+    not qualify): ``(R with the hopper positive, run, jc, level)``."""
+    nu = R.shape[1]
     run = None
     for dj in sorted(range(-int(0.25 * nu), int(0.25 * nu) + 1, 4), key=abs):
         if 3 <= jc + dj < nu - 3:
-            run, axis = first_run(jc + dj)
+            run, axis = _first_run(R, jc + dj)
             if run is not None:
                 jc += dj
                 break
@@ -179,8 +182,14 @@ def hopper_rim_width_px(contrast_img: np.ndarray, floor, apex_u: float, apex_v: 
     pol = 1.0 if np.median(seg) > 0 else -1.0
     R = pol * R
     level = float(np.percentile(pol * seg, 90))  # the hopper's plateau (inner highlights are weaker)
-    # 2. its region: contrast above half its level; an opening (>= 7 px) cuts thin hanger rods, a
-    #    horizontal closing bridges inner highlights/seams
+    return R, run, jc, level
+
+
+def _hopper_region(R, valid, run: int, jc: int, level: float, what: str):
+    """Step 2: the hopper's region (contrast above half its level; an opening >= 7 px cuts thin
+    hanger rods, a horizontal closing bridges inner highlights and seams), re-centred on its
+    own axis and cut at the rim: ``(comp, top, bot, jh)``."""
+    nv, nu = R.shape
     B = (R > 0.5 * level).astype(np.uint8)
     ko = max(7, int(0.01 * max(nu, nv)) | 1)
     B = cv2.morphologyEx(B, cv2.MORPH_OPEN, np.ones((ko, ko), np.uint8))
@@ -227,9 +236,14 @@ def hopper_rim_width_px(contrast_img: np.ndarray, floor, apex_u: float, apex_v: 
     h_hop = bot - top + 1
     if h_hop < 12:
         raise ScaleNotFoundError(f"{what}: the hopper found above the pile is only {h_hop} px high")
+    return comp, top, bot, jh
+
+
+def _rim_top_edge(R, comp, top: int, bot: int, level: float, what: str) -> float:
+    """Step 3: the rim's sub-pixel top edge (row, px): the median, over the central half of
+    the rim, of the vertical 50 % crossings between the wall just above it and the hopper."""
+    nv = R.shape[0]
     q = 8
-    # 3. sub-pixel top edge: median, over the central half of the rim, of the vertical 50 %
-    #    crossings between the wall just above the rim (up to the next object) and the hopper
     c0, c1 = np.flatnonzero(comp[min(top + 2, bot)])[[0, -1]]
     ys = []
     for j in range(c0 + (c1 - c0) // 4, c1 - (c1 - c0) // 4 + 1):
@@ -249,6 +263,12 @@ def hopper_rim_width_px(contrast_img: np.ndarray, floor, apex_u: float, apex_v: 
     if len(ys) < 5:
         raise ScaleNotFoundError(f"{what}: the hopper's top rim edge is not visible")
     y_rim = float(np.median(ys))
+    return y_rim
+
+
+def _side_walls(R, valid, jc: int, top: int, h_hop: int, y_rim: float, level: float, what: str):
+    """Step 4: the hopper's two side walls extrapolated to the rim row ``y_rim`` (columns, px)."""
+    nu = R.shape[1]
     # 4. the side walls, row by row 10-40 % of the hopper's height below the rim: scanning
     #    outward from the axis, the first falling edge (drop >= 0.3 level over 4 px) beyond
     #    which the contrast stays below the hopper's for G px (inner highlights and seams
@@ -290,6 +310,23 @@ def hopper_rim_width_px(contrast_img: np.ndarray, floor, apex_u: float, apex_v: 
         p = np.array(pts, float)
         c = huber_line(p[:, 0], p[:, 1])
         walls.append(c[0] + c[1] * y_rim)
+    return walls
+
+
+def hopper_rim_width_px(contrast_img: np.ndarray, floor, apex_u: float, apex_v: float) -> float:
+    """Width of the hopper's top rim in floor-frame pixels (see :func:`resolve_scale`).
+
+    ``contrast_img``: relative contrast of the frame against a background model in
+    which the hopper is *not* part of the background (the still-image illumination
+    model); ``floor``: the (perspective-corrected) floor frame; ``apex_u, apex_v``:
+    the pile's apex in that frame.  Raises :class:`ScaleNotFoundError`."""
+    what = "scale not found (--object-width-m)"
+    R, valid, jc = _upright_above_apex(contrast_img, floor, apex_u, apex_v, what)
+    R, run, jc, level = _hopper_column(R, jc, what)
+    comp, top, bot, jh = _hopper_region(R, valid, run, jc, level, what)
+    h_hop = bot - top + 1
+    y_rim = _rim_top_edge(R, comp, top, bot, level, what)
+    walls = _side_walls(R, valid, jh, top, h_hop, y_rim, level, what)
     width = float(walls[1] - walls[0])
     bottom = np.flatnonzero(comp[bot])
     if not (width > 10 and walls[0] < jh < walls[1] and width > bottom[-1] - bottom[0] + 1):

@@ -10,7 +10,7 @@ import pickle
 
 from dem.util.files import atomic_open
 
-CHECKPOINT_FORMAT = "dem-checkpoint-4"  #: bump when the saved state changes (2: rolling_model, 3: fixed, 4: layered modules)
+CHECKPOINT_FORMAT = "dem-checkpoint-5"  #: bump when the saved state changes (2: rolling_model, 3: fixed, 4: layered modules, 5: caps column)
 
 
 def write_checkpoint(path: str, state: dict) -> None:

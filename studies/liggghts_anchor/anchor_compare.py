@@ -229,10 +229,10 @@ def _engine_sim(o: dict, record_every: int = EVERY, threads: int = 1, damping: f
     w = sim.add_material(Material("wall", rigid=True, youngs=E, poisson=NU))
     sim.set_contact(g, g, ContactLaw("hertz", restitution=E_REST, friction=MU,
                                      rolling_friction=o["mur"], rolling_model=o["rolling"],
-                                     cohesion_energy_density=o["k"]))
+                                     cohesion_energy_density=o["k"], caps=o.get("caps", "elastic")))
     sim.set_contact(g, w, ContactLaw("hertz", restitution=E_REST, friction=o.get("mu_wall", MU_WALL),
                                      rolling_friction=o["mur_wall"], rolling_model=o["rolling"],
-                                     cohesion_energy_density=o["k_wall"]))
+                                     cohesion_energy_density=o["k_wall"], caps=o.get("caps", "elastic")))
     for point, normal in (((0, 0, 0), (0, 0, 1)), ((-HX, 0, 0), (1, 0, 0)), ((HX, 0, 0), (-1, 0, 0)),
                           ((0, -HY, 0), (0, 1, 0)), ((0, HY, 0), (0, -1, 0))):
         sim.walls.add(geo.PLANE, geo.plane_row(point, normal), w)

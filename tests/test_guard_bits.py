@@ -10,21 +10,16 @@ threads; and a quick-scale hopper trial's result (fill, discharge, pile).
 """
 from __future__ import annotations
 
-import hashlib
 import numpy as np
 import pytest
+
+from _hashing import array_digest
 
 from dem import ContactLaw, Material, PrescribedMotion, Simulation, geometry, psd
 from dem.engine.packing import lattice_positions
 
 
-def _digest(*arrays) -> str:
-    h = hashlib.sha256()
-    for a in arrays:
-        a = np.ascontiguousarray(a)
-        h.update(str(a.dtype).encode() + str(a.shape).encode())
-        h.update(a.tobytes())
-    return h.hexdigest()[:16]
+_digest = array_digest
 
 
 def _box(sim, half, wall_mat, mesh_floor: bool):

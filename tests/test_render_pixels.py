@@ -18,17 +18,13 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from _hashing import array_digest
+
 from dem import geometry
 from dem.render import Camera, VideoRecorder, render_frame, render_simulation
 
 
-def _digest(*arrays) -> str:
-    h = hashlib.sha256()
-    for a in arrays:
-        a = np.ascontiguousarray(a)
-        h.update(str(a.dtype).encode() + str(a.shape).encode())
-        h.update(a.tobytes())
-    return h.hexdigest()[:16]
+_digest = array_digest
 
 
 def _wall_table():

@@ -116,3 +116,21 @@ def write_stl(path, triangles, header=b"dem binary STL"):
         f.write(head)
         f.write(np.uint32(t.shape[0]).tobytes())
         f.write(rec.tobytes())
+
+
+def write_ascii_stl(path, triangles, name: str = "dem") -> None:
+    """Write triangles (n,3,3) m as an ASCII STL at full double precision (17 significant
+    digits; for peers that read ASCII, e.g. LIGGGHTS' ``mesh/surface``), atomically."""
+    from dem.util.files import write_text
+
+    t = np.asarray(triangles, dtype=np.float64)
+    if t.ndim != 3 or t.shape[1:] != (3, 3) or not np.all(np.isfinite(t)):
+        raise ValueError(f"triangles must be a finite (n,3,3) array, got shape {t.shape}")
+    lines = [f"solid {name}"]
+    for a, b, c in t:
+        nrm = np.cross(b - a, c - a)
+        nrm = nrm / np.linalg.norm(nrm)
+        lines += [f"facet normal {nrm[0]:.17g} {nrm[1]:.17g} {nrm[2]:.17g}", "outer loop"]
+        lines += [f"vertex {v[0]:.17g} {v[1]:.17g} {v[2]:.17g}" for v in (a, b, c)]
+        lines += ["endloop", "endfacet"]
+    write_text(os.fspath(path), "\n".join(lines + [f"endsolid {name}"]) + "\n")

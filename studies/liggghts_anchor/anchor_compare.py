@@ -124,15 +124,9 @@ def rod_triangles(tip=(0.0, 0.0, 0.0), radius=R_ROD, length=L_ROD, nseg=N_SEG, r
 
 
 def write_stl(path: str, triangles) -> None:
-    lines = ["solid rod"]
-    for a, b, c in triangles:
-        nrm = np.cross(b - a, c - a)
-        nrm = nrm / np.linalg.norm(nrm)
-        lines += [f"facet normal {nrm[0]:.17g} {nrm[1]:.17g} {nrm[2]:.17g}", "outer loop"]
-        lines += [f"vertex {v[0]:.17g} {v[1]:.17g} {v[2]:.17g}" for v in (a, b, c)]
-        lines += ["endloop", "endfacet"]
-    with open(path, "w") as fh:
-        fh.write("\n".join(lines + ["endsolid rod"]) + "\n")
+    """The mesh for LIGGGHTS (ASCII, full precision: :func:`dem.engine.stl.write_ascii_stl`)."""
+    from dem.engine.stl import write_ascii_stl
+    write_ascii_stl(path, triangles, "rod")
 
 
 def read_dump(path: str):

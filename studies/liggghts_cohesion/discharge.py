@@ -94,16 +94,10 @@ def hopper_triangles(geom: HopperGeometry) -> np.ndarray:
     return np.concatenate([geo.convex_polygon_triangles(f) for f in geom.faces()])
 
 
-def write_stl(path: str, triangles: np.ndarray) -> None:
-    lines = ["solid hopper"]
-    for a, b, c in triangles:
-        nrm = np.cross(b - a, c - a)
-        nrm = nrm / np.linalg.norm(nrm)
-        lines += [f"facet normal {nrm[0]:.17g} {nrm[1]:.17g} {nrm[2]:.17g}", "outer loop"]
-        lines += [f"vertex {v[0]:.17g} {v[1]:.17g} {v[2]:.17g}" for v in (a, b, c)]
-        lines += ["endloop", "endfacet"]
-    with open(path, "w") as fh:
-        fh.write("\n".join(lines + ["endsolid hopper"]) + "\n")
+def write_stl(path: str, triangles) -> None:
+    """The mesh for LIGGGHTS (ASCII, full precision: :func:`dem.engine.stl.write_ascii_stl`)."""
+    from dem.engine.stl import write_ascii_stl
+    write_ascii_stl(path, triangles, "hopper")
 
 
 def write_data(path: str, pos: np.ndarray, rad: np.ndarray) -> None:

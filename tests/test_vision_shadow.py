@@ -155,3 +155,20 @@ def test_median_frames_equals_numpy_median():
     for n in (5, 4):
         f = [rng.integers(0, 256, (6, 7, 3), dtype=np.uint8) for _ in range(n)]
         assert np.array_equal(_median_frames(f), np.median(np.stack(f), 0).astype(np.float32))
+
+
+def test_evenly_lit_rendered_film_keeps_its_grains():
+    """The demo film (our own renderer, even light, no cast shadow): a shadow removal that would
+    tear grains off one flank (it left them 76 deg apart) is undone, and the angle stays within
+    1.5 deg of the DEM pile's own geometric angle (videos/hopper_truth.json)."""
+    import json
+    import os
+
+    from calib import measure_video
+
+    here = os.path.join(os.path.dirname(__file__), "..", "videos")
+    truth = json.load(open(os.path.join(here, "hopper_truth.json")))["dem"]
+    r = measure_video(os.path.join(here, "hopper.mp4"))
+    assert abs(r.repose_angle_deg - truth["repose_angle_deg"]) < 1.5
+    assert abs(r.repose_angle_left_deg - r.repose_angle_right_deg) < 8.0
+    assert not str(r.shadow_check).startswith("applied")

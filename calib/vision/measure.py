@@ -112,9 +112,11 @@ def _geometry(gray, background, floor, polarity=None, lo=0.2, hi=0.7, rect=None,
     d = contrast(gray, background)
     mask, pol, thr = segment_pile(d, floor, polarity, exclude=exclude)
     shadow = None
+    kept = None
     if colour is not None:
         shadow = detect_shadow(colour[0], colour[1], gray, background, d, mask, pol, thr, floor)
         if shadow.shadow.any():
+            kept = (mask, pol, thr)
             mask, pol, thr = segment_pile(d, floor, pol, thresh=thr, exclude=shadow.shadow)
     if rect is None:
         if perspective:
@@ -122,7 +124,36 @@ def _geometry(gray, background, floor, polarity=None, lo=0.2, hi=0.7, rect=None,
         else:
             rect = Rectification(floor, "off", 0, 0, 0.0, [], [])
     geo = fit_flanks(mask, rect.floor, lo, hi, edge_img=(pol * d).astype(np.float32))
+    if kept is not None:
+        geo, mask, pol, thr, shadow = _keep_removal_if_flanks_agree(geo, (mask, pol, thr), kept, d, rect,
+                                                                    lo, hi, shadow)
     return geo, mask, pol, thr, rect, d, shadow
+
+
+#: a shadow removal is undone when it leaves the flanks this much (deg) further apart than without
+SHADOW_WORSENS_DEG = 2.0
+
+
+def _keep_removal_if_flanks_agree(geo, removed, kept, d, rect, lo, hi, shadow):
+    """A cast shadow beside one flank makes the flanks disagree; removing it makes them agree.
+    When the removal (``geo`` from the segmentation ``removed``: mask, polarity, threshold)
+    instead leaves them more than :data:`SHADOW_WORSENS_DEG` further apart than the plain
+    segmentation ``kept``, it took grains (e.g. an evenly lit rendered pile) and is undone;
+    ``shadow.status`` says so. Returns ``(geo, mask, polarity, threshold, shadow)``."""
+    mask0, pol0, thr0 = kept
+    try:
+        geo0 = fit_flanks(mask0, rect.floor, lo, hi, edge_img=(pol0 * d).astype(np.float32))
+    except MeasurementError:
+        return (geo, *removed, shadow)
+    apart = abs(geo.left.angle_deg - geo.right.angle_deg)
+    apart0 = abs(geo0.left.angle_deg - geo0.right.angle_deg)
+    if apart <= apart0 + SHADOW_WORSENS_DEG:
+        return (geo, *removed, shadow)
+    undone = ShadowCheck(np.zeros_like(shadow.shadow), shadow.score, shadow.separation,
+                         f"undone: removing {int(shadow.shadow.sum())} px left the flanks {apart:.1f} deg "
+                         f"apart against {apart0:.1f} without")
+    return geo0, mask0, pol0, thr0, undone
+
 
 
 def _uncorrected_deg(geo: PileGeometry, rect, floor) -> float:

@@ -155,11 +155,23 @@ def _run_report(a):
     return run_report(a.storage, a.study, a.out)
 
 
+def _add_gap(p):
+    from calib.gap.cli import add_arguments
+    add_arguments(p)
+
+
+def _run_gap(a):
+    from calib.gap.cli import run
+    return run(a)
+
+
 SUBCOMMANDS = {
     "measure": ("measure a hopper-test video or still", _add_measure, _run_measure),
     "fit": ("fit DEM contact parameters to a hopper-test video (optuna study)", _add_fit, _run_fit),
     "worker": ("join a calibration study in a shared storage and run its trials", _add_worker, _run_worker),
     "report": ("write an HTML report of a calibration study", _add_report, _run_report),
+    "gap": ("diagnose the gap between measured and simulated anchor forces (calib gap [selfcheck|worker])",
+            _add_gap, _run_gap),
 }
 
 

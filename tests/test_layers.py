@@ -12,7 +12,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 LAYERS = [
     ("dem.util", 0), ("dem.engine", 1), ("dem.io", 2), ("dem.render", 3), ("dem.trials", 4),
     ("dem.cli", 5), ("calib.errors", 6), ("calib.vision", 7), ("calib.fit", 8),
-    ("calib.report", 9), ("calib.cli", 10),
+    ("calib.gap", 9), ("calib.report", 9), ("calib.cli", 10),
 ]
 #: the vision pipeline measures footage: of the DEM package it may use the utilities only
 VISION_MAY_IMPORT_FROM_DEM = ("dem.util",)

@@ -105,11 +105,12 @@ def open_storage(url: str | None, heartbeat_s: int = 60, grace_s: int | None = N
     except Exception as e:  # sqlalchemy.exc.* and driver errors
         msg = " ".join(str(getattr(e, "orig", None) or e).split())[:200]
         raise StorageError(f"storage {redact(url)} is unreachable: {msg}") from None
-    grace = grace_s if grace_s is not None else 2 * heartbeat_s
+    grace = grace_s if grace_s is not None else (2 * heartbeat_s if heartbeat_s else None)
+    retry = optuna.storages.RetryFailedTrialCallback(max_retry=retries) if heartbeat_s else None
     try:
         return optuna.storages.RDBStorage(
             url, engine_kwargs=engine_kwargs, heartbeat_interval=heartbeat_s, grace_period=grace,
-            failed_trial_callback=optuna.storages.RetryFailedTrialCallback(max_retry=retries))
+            failed_trial_callback=retry)
     except Exception as e:
         msg = " ".join(str(e).split())[:200]
         raise StorageError(f"storage {redact(url)} cannot be used: {msg}") from None

@@ -136,6 +136,9 @@ def _add_fill(sub):
     p = sub.add_parser("fill", help="layered bin fill (the seed's four layers); resumable")
     p.add_argument("--card", default=None, help="material card JSON (default: the seed's Table 1)")
     p.add_argument("--scale", default="quick", help="paper (50 x 25 x 10 cm, 100,000 particles) or quick (16 x 8 cm section, 5,000)")
+    p.add_argument("--test", default=None, metavar="TEST",
+                   help="test spec JSON or built-in name (paper, quick, micro): its bin and layers "
+                        "instead of --scale's (dem/io/test_spec.py)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -146,12 +149,19 @@ def _add_fill(sub):
 def _cmd_fill(args) -> int:
     from dem.trials.fill import run_fill, spec_for_scale
     from dem.io.card import load_card
-    spec = spec_for_scale(args.scale)
+    from dem.io.test_spec import check_card_classes, load_test_spec
+    card = load_card(args.card)
+    if args.test is not None:
+        test = load_test_spec(args.test)
+        check_card_classes(test, card)
+        spec = test.fill_spec(card)
+    else:
+        spec = spec_for_scale(args.scale)
     if args.threads is not None and args.threads < 1:
         raise ValueError(f"--threads must be >= 1, got {args.threads}")
     if not args.out.endswith(".npz"):
         raise ValueError(f"--out must be a .npz file name, got {args.out!r}")
-    res = run_fill(args.out, card=load_card(args.card), spec=spec, seed=args.seed, threads=args.threads,
+    res = run_fill(args.out, card=card, spec=spec, seed=args.seed, threads=args.threads,
                    progress=not args.no_progress)
     print(json.dumps({k: v for k, v in res.items() if k != "layers"}, indent=2))
     return 0
@@ -162,8 +172,12 @@ def _add_anchor(sub):
     p.add_argument("--card", default=None, help="material card JSON (contact properties; particle set must match the bed)")
     p.add_argument("--bed", default=None, help="bed from dem fill (default: fill one at --scale into OUT/bed.npz)")
     p.add_argument("--scale", default="quick", help="paper or quick (motion and, without --bed, the fill)")
-    p.add_argument("--orientation", type=float, default=0.0, help="tool rotation about +y (deg, in [-45, 45]); + tilts the top towards the drag")
-    p.add_argument("--tool", default="three_rod", help="tool spec JSON, built-in name (three_rod, single_rod, plate) or STL file")
+    p.add_argument("--test", default=None, metavar="TEST",
+                   help="test spec JSON or built-in name (paper, quick, micro): bin, tool, "
+                        "orientation and motion of a measured test, instead of --scale's "
+                        "(dem/io/test_spec.py); the speed flags still override its speeds")
+    p.add_argument("--orientation", type=float, default=None, help="tool rotation about +y (deg, in [-45, 45]); + tilts the top towards the drag (default 0)")
+    p.add_argument("--tool", default=None, help="tool spec JSON, built-in name (three_rod, single_rod, plate) or STL file (default three_rod)")
     p.add_argument("--insert-speed", type=float, default=None, help="m/s")
     p.add_argument("--drag-speed", type=float, default=None, help="m/s")
     p.add_argument("--retract-speed", type=float, default=None, help="m/s")
@@ -197,8 +211,15 @@ def _cmd_anchor(args) -> int:
     check_scale(args.scale, "--scale")
     if args.threads is not None and args.threads < 1:
         raise ValueError(f"--threads must be >= 1, got {args.threads}")
+    from dem.io.test_spec import check_card_classes, load_test_spec
     card = load_card(args.card)
-    tool = load_tool_spec(args.tool)
+    test = load_test_spec(args.test) if args.test is not None else None
+    if test is not None:
+        check_card_classes(test, card)
+        for flag, value in (("--tool", args.tool), ("--orientation", args.orientation)):
+            if value is not None:
+                raise ValueError(f"{flag} cannot be combined with --test (the test spec gives it)")
+    tool = test.tool if test is not None else load_tool_spec(args.tool or "three_rod")
     kw = {}
     for name, key in (("insert_speed", "insert_speed_m_s"), ("drag_speed", "drag_speed_m_s"),
                       ("retract_speed", "retract_speed_m_s"), ("zone_margin", "zone_margin_m"),
@@ -206,14 +227,20 @@ def _cmd_anchor(args) -> int:
         v = getattr(args, name)
         if v is not None:
             kw[key] = v
-    cfg = (paper_config if args.scale == "paper" else quick_config)(orientation_deg=args.orientation, **kw)
+    if test is not None:
+        cfg = test.anchor_config(**kw)
+        fill_spec = test.fill_spec(card)
+    else:
+        cfg = (paper_config if args.scale == "paper" else quick_config)(
+            orientation_deg=args.orientation or 0.0, **kw)
+        fill_spec = spec_for_scale(args.scale)
     cfg.validate()
     if args.vtk_every is not None and not args.vtk_every > 0:
         raise ValueError(f"--vtk-every must be > 0 s, got {args.vtk_every}")
     bed = args.bed
     if bed is None:
         bed = os.path.join(args.out, "bed.npz")
-        run_fill(bed, card=card, spec=spec_for_scale(args.scale), seed=args.seed, threads=args.threads,
+        run_fill(bed, card=card, spec=fill_spec, seed=args.seed, threads=args.threads,
                  progress=not args.no_progress)
     res = run_anchor(args.out, bed, card=card, tool=tool, cfg=cfg, threads=args.threads,
                      video=args.video, vtk_every_s=args.vtk_every, progress=not args.no_progress)

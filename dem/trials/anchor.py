@@ -21,6 +21,10 @@ depth 30 mm, drag 80 mm, all speeds 0.2 m/s. Orientation: rotation of the tool b
 ``orientation_deg`` about +y (horizontal, perpendicular to the drag); +10 deg tilts the rods'
 tops forward (towards +x, the drag direction), so the tips trail.
 
+Local damping (``local_damping``, default 0 = none): PFC-style local damping of the particles
+during the run (PFC3D applies 0.7 by default; a force history made with it is not comparable to
+one without, ``calib gap``'s effect ``local_damping``).
+
 Active zone (``zone_margin_m``, default None = the whole bed): simulate only the particles
 within that horizontal distance of the tool's footprint, behind a shell of fixed particles
 (:mod:`dem.trials.active_zone`). Experimental: with the seed card the forces are far from the whole bed's
@@ -74,6 +78,7 @@ class AnchorConfig:
     start_x_m: float | None = None
     zone_margin_m: float | None = None
     checkpoint_every_s: float = 0.05
+    local_damping: float = 0.0
 
     def validate(self) -> None:
         for name in ("depth_m", "drag_m", "insert_speed_m_s", "drag_speed_m_s",
@@ -87,6 +92,8 @@ class AnchorConfig:
                 raise ValueError(f"anchor {name} must be a finite number >= 0, got {v!r}")
         if not -45.0 <= self.orientation_deg <= 45.0:
             raise ValueError(f"orientation must be in [-45, 45] deg, got {self.orientation_deg}")
+        if not 0.0 <= self.local_damping < 1.0:
+            raise ValueError(f"anchor local_damping must be in [0, 1), got {self.local_damping}")
         if self.dt_fraction > 1:
             raise ValueError(f"anchor dt_fraction must be in (0, 1], got {self.dt_fraction}")
         m = self.zone_margin_m
@@ -236,6 +243,7 @@ def _new_anchor_sim(bed: Bed, card: Card, spec: ToolSpec, cfg: AnchorConfig, mot
     sim, ids, bonds = build_bed_simulation(bed, card, dt_fraction=cfg.dt_fraction, threads=threads,
                                            z_top=bed.height + 0.15, subset=subset, fixed=fixed)
     sim.record_every = max(1, int(math.floor(1.0 / (cfg.sample_hz * sim.dt))))
+    sim.local_damping = cfg.local_damping
     t = sim.add_tool("anchor", motion)
     spec.install(sim, t, ids["tool"])
     sim.prepare()

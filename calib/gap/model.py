@@ -1,0 +1,178 @@
+"""Fingerprints, ranking and magnitude fits of the gap diagnosis (pure arithmetic, no runs).
+
+Notation: for a feature f, ``measured[f]`` is the mean over measured repeats and ``sd_meas[f]``
+their sample standard deviation (one repeat: ``ASSUMED_REL_SD`` x |measured|, stated in the
+output). The simulation's baseline ``base[f]`` is the mean over its seeds and ``sd_sim[f]`` their
+scatter (one seed: taken equal to the measured scatter). The uncertainty of a gap is
+``sigma[f] = sqrt(sd_meas^2 / n_meas + sd_sim^2)``, floored at 2 % of |measured|.
+
+An effect's fingerprint is its response curve: for each design magnitude m_k (and the baseline
+m_0), the change ``delta_f(m_k) = run_f(m_k) - run_f(m_0)`` of every feature against the
+baseline run on the same bed seed (common random numbers: the difference carries less of the
+seed's chaos than the runs themselves). Between design points the response is interpolated
+linearly in m (or in log m for a "log" effect); no fit goes beyond the design points.
+
+Ranking: each effect's magnitude is fitted by minimising chi2(m) = sum_f ((measured_f - base_f -
+delta_f(m)) / sigma_f)^2 on a fine grid; effects are ranked by chi2 at their best magnitude;
+``score`` = 1 - chi2(best) / chi2(baseline), the share of the squared gap the effect explains.
+Two effects are indistinguishable when their chi2 differ by less than ``DISTINCT_CHI2`` (4, about
+two standard deviations) after scaling by the leading effect's reduced chi2 (when above 1: a
+fingerprint model that leaves more than noise makes small differences meaningless).
+"""
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+
+ASSUMED_REL_SD = 0.15
+DISTINCT_CHI2 = 4.0
+FLOOR_REL = 0.02
+GRID = 121
+
+
+def stats(values: list[dict], names: list[str]) -> tuple[dict, dict]:
+    """(mean, sample sd) per feature over a list of feature dicts; sd NaN for one value."""
+    mean, sd = {}, {}
+    for n in names:
+        v = np.array([d[n] for d in values if d.get(n) is not None and math.isfinite(d[n])], float)
+        mean[n] = float(v.mean()) if v.size else float("nan")
+        sd[n] = float(v.std(ddof=1)) if v.size > 1 else float("nan")
+    return mean, sd
+
+
+def sigmas(measured: dict, sd_meas: dict, n_meas: int, sd_sim: dict) -> tuple[dict, dict, list]:
+    """(sigma per feature, measured sd used, notes on what was assumed)."""
+    notes = []
+    sd_used, sig = {}, {}
+    for f, m in measured.items():
+        s = sd_meas.get(f, float("nan"))
+        if not math.isfinite(s):
+            s = ASSUMED_REL_SD * abs(m)
+        sd_used[f] = s
+        ss = sd_sim.get(f, float("nan"))
+        if not math.isfinite(ss):
+            ss = s
+        sig[f] = max(math.sqrt(s * s / max(n_meas, 1) + ss * ss), FLOOR_REL * abs(m), 1e-12)
+    if n_meas < 2:
+        notes.append(f"one measured repeat: its scatter is assumed to be {ASSUMED_REL_SD:.0%} of each "
+                     f"feature (z = gap / that)")
+    if not any(math.isfinite(v) for v in sd_sim.values()):
+        notes.append("one simulated seed: the simulation's scatter is taken equal to the measured one")
+    return sig, sd_used, notes
+
+
+class Response:
+    """An effect's fingerprint: features at the baseline and design magnitudes (same seed)."""
+
+    def __init__(self, effect, points: list[tuple[float, dict]]):
+        self.effect = effect
+        self.points = sorted(points, key=lambda p: p[0])
+        self.m = np.array([p[0] for p in self.points], float)
+
+    def _coord(self, m):
+        return np.log(m) if self.effect.scale == "log" else m
+
+    @property
+    def lo(self) -> float:
+        return float(self.m.min())
+
+    @property
+    def hi(self) -> float:
+        return float(self.m.max())
+
+    def delta(self, m: float, feature: str) -> float:
+        """Change of ``feature`` at magnitude m against the baseline (interpolated)."""
+        base = dict(self.points)[self.effect.baseline][feature]
+        y = np.array([p[1][feature] - base for p in self.points], float)
+        if not np.isfinite(y).all():
+            return float("nan")
+        return float(np.interp(self._coord(m), self._coord(self.m), y))
+
+    def candidates(self) -> np.ndarray:
+        if self.effect.discrete:
+            return self.m.copy()
+        if self.effect.scale == "log":
+            return np.exp(np.linspace(math.log(self.lo), math.log(self.hi), GRID))
+        return np.linspace(self.lo, self.hi, GRID)
+
+
+def chi2(residual: dict, sigma: dict, feats: list[str]) -> float:
+    return float(sum((residual[f] / sigma[f]) ** 2 for f in feats))
+
+
+def predict(base: dict, responses: list, magnitudes: list, feats: list[str]) -> dict:
+    """Baseline plus the (additive) deltas of several effects at their magnitudes."""
+    return {f: base[f] + sum(r.delta(m, f) for r, m in zip(responses, magnitudes)) for f in feats}
+
+
+def fit_effect(resp: Response, measured: dict, base: dict, sigma: dict, feats: list[str]) -> dict:
+    """The magnitude of one effect that minimises chi2, and what it explains."""
+    best = None
+    for m in resp.candidates():
+        pred = predict(base, [resp], [m], feats)
+        c = chi2({f: measured[f] - pred[f] for f in feats}, sigma, feats)
+        if math.isfinite(c) and (best is None or c < best[1]):
+            best = (float(m), c, pred)
+    if best is None:
+        return {"magnitude": float("nan"), "chi2": float("inf"), "prediction": {}}
+    m, c, pred = best
+    explains = [f for f in feats
+                if abs(measured[f] - pred[f]) < abs(measured[f] - base[f]) - 0.25 * sigma[f]]
+    return {"magnitude": m, "chi2": c, "prediction": pred, "explains": explains}
+
+
+def rank(responses: list, measured: dict, base: dict, sigma: dict, feats: list[str]) -> dict:
+    """Fit every effect, rank them, find the indistinguishable ones and the best pair."""
+    chi0 = chi2({f: measured[f] - base[f] for f in feats}, sigma, feats)
+    fits = []
+    for r in responses:
+        fit = fit_effect(r, measured, base, sigma, feats)
+        fit.update(name=r.effect.name, unit=r.effect.unit,
+                   score=1.0 - fit["chi2"] / chi0 if chi0 > 0 else 0.0)
+        fits.append(fit)
+    fits.sort(key=lambda d: d["chi2"])
+    for k, fit in enumerate(fits):
+        fit["rank"] = k + 1
+    dof = max(len(feats) - 1, 1)
+    scale = max(1.0, fits[0]["chi2"] / dof) if fits else 1.0
+    tied = [f for f in fits[1:] if (f["chi2"] - fits[0]["chi2"]) / scale < DISTINCT_CHI2] if fits else []
+    margin = (fits[1]["chi2"] - fits[0]["chi2"]) / scale if len(fits) > 1 else float("inf")
+    return {"chi2_baseline": chi0, "fits": fits, "tied_with_first": [f["name"] for f in tied],
+            "margin_chi2": margin, "chi2_scale": scale, "features_used": feats}
+
+
+def best_pair(responses: list, ranked: dict, measured: dict, base: dict, sigma: dict,
+              feats: list[str], top: int = 3) -> dict | None:
+    """The pair among the ``top`` first-ranked effects whose summed fingerprints (assumed
+    additive) fit best, with its magnitudes; None with fewer than two effects."""
+    by_name = {r.effect.name: r for r in responses}
+    names = [f["name"] for f in ranked["fits"][:top]]
+    best = None
+    for a, b in itertools.combinations(names, 2):
+        ra, rb = by_name[a], by_name[b]
+        for ma in ra.candidates()[::4] if not ra.effect.discrete else ra.candidates():
+            for mb in rb.candidates()[::4] if not rb.effect.discrete else rb.candidates():
+                pred = predict(base, [ra, rb], [ma, mb], feats)
+                c = chi2({f: measured[f] - pred[f] for f in feats}, sigma, feats)
+                if math.isfinite(c) and (best is None or c < best["chi2"]):
+                    best = {"effects": [a, b], "magnitudes": [float(ma), float(mb)], "chi2": c,
+                            "prediction": pred}
+    return best
+
+
+def separating_feature(ra: Response, ma: float, rb: Response, mb: float, sigma_any: dict,
+                       feats_all: list[str]) -> dict | None:
+    """The feature (of all the runs give, measured or not) whose predictions differ most between
+    effect a at ma and effect b at mb, in units of its uncertainty."""
+    best = None
+    for f in feats_all:
+        da, db = ra.delta(ma, f), rb.delta(mb, f)
+        s = sigma_any.get(f)
+        if not (math.isfinite(da) and math.isfinite(db) and s):
+            continue
+        sep = abs(da - db) / s
+        if best is None or sep > best["separation_sigma"]:
+            best = {"feature": f, "delta_a": da, "delta_b": db, "separation_sigma": sep}
+    return best

@@ -1,0 +1,132 @@
+"""``calib gap selfcheck``: the diagnosis run blind on data whose effect is known.
+
+For each case (drawn from ``--seed``: the same seed gives the same cases): an effect of the
+library and a magnitude between 40 % and 100 % of the way from the baseline to one end of its
+design range; "measured" data = ``repeats`` simulated runs with the effect on, each on its own bed
+(seeds 1000 + 10 case + repeat, never the diagnosis' own seeds 0 and 1), with white measurement
+noise of ``noise_rel`` x the run's largest force added to every 200 Hz sample; a held-out condition
+(the same test at ``holdout_depth`` x its depth) made the same way from the first repeat's bed.
+The diagnosis gets the baseline card only and the fitting condition's data, ranks the effects,
+fits the first one's magnitude, and the gap it closes is measured on the held-out condition by a
+run at that magnitude.
+
+Output ``DIR/selfcheck.json``: ``cases`` (true effect and magnitude, first ranked, recovered
+magnitude, held-out gap closed, indistinguishable flags), the confusion matrix, ``accuracy``
+(share of cases whose first-ranked effect is the true one), the mean held-out gap closed.
+"""
+from __future__ import annotations
+
+import math
+import os
+import time
+
+import numpy as np
+import pandas as pd
+
+from calib.gap import diagnose as dg
+from calib.gap.command import _clean, open_store
+from calib.gap.effects.base import RunSetup
+from calib.gap.features import force_features
+from calib.gap.measured import phase_bounds
+from calib.gap.runs import run_all
+from dem.util.files import write_json
+
+
+def draw_case(effects, card: dict, rng: np.random.Generator) -> tuple:
+    """(effect, magnitude) of one case (module docstring)."""
+    e = effects[int(rng.integers(len(effects)))]
+    design = e.design(card)
+    if e.discrete:
+        return e, float(design[-1])
+    ends = [d for d in (min(design), max(design)) if d != e.baseline]
+    end = ends[int(rng.integers(len(ends)))]
+    u = float(rng.uniform(0.4, 1.0))
+    if e.scale == "log":
+        return e, float(math.exp(math.log(e.baseline) + u * (math.log(end) - math.log(e.baseline))))
+    return e, float(e.baseline + u * (end - e.baseline))
+
+
+def noisy_frame(series: dict, noise_rel: float, rng: np.random.Generator) -> pd.DataFrame:
+    """A measured-like table from a stored 200 Hz series, with white noise on the forces."""
+    f = pd.DataFrame(series)
+    scale = noise_rel * float(max(np.abs(f.holding_N).max(), np.abs(f.perpendicular_N).max(), 1e-9))
+    for c in ("holding_N", "perpendicular_N"):
+        f[c] = f[c] + rng.normal(0.0, scale, len(f))
+    return f
+
+
+def _magnitude_error(e, true_m: float, got: float) -> float:
+    """|recovered - true| / |true - baseline| (in log m for log effects): 0 = exact, 1 = as far
+    off as no effect at all."""
+    if e.scale == "log":
+        return abs(math.log(got) - math.log(true_m)) / max(abs(math.log(true_m) - math.log(e.baseline)), 1e-12)
+    return abs(got - true_m) / max(abs(true_m - e.baseline), 1e-12)
+
+
+def run_selfcheck(cases: int, seed: int, out_dir: str, test, card, effects, storage=None,
+                  repeats: int = 2, noise_rel: float = 0.03, holdout_depth: float = 0.6,
+                  jobs: int = 1, threads: int = 1, progress: bool = True) -> dict:
+    t0 = time.perf_counter()
+    holdout_test = test.with_motion(depth_m=holdout_depth * test.motion["depth_m"])
+    diag = dg.Diagnosis(card, test, effects, holdout_test, sim_seeds=2)
+    usable = [e for e in diag.effects if e.name not in diag.skipped]
+    rng = np.random.default_rng(seed)
+    drawn = [draw_case(usable, card.data, rng) for _ in range(cases)]
+    measured_setups = []
+    for i, (e, m) in enumerate(drawn):
+        reps = [e.apply(RunSetup(card=card.data, test=test.data, seed=1000 + 10 * i + r), m)
+                for r in range(repeats)]
+        hold = e.apply(RunSetup(card=card.data, test=holdout_test.data, seed=1000 + 10 * i), m)
+        measured_setups.append((reps, hold))
+    store = open_store(storage, out_dir)
+    everything = diag.fingerprint_setups() + [s for reps, h in measured_setups for s in reps + [h]]
+    results = run_all(store, everything, jobs, threads, progress, "selfcheck runs")
+    bounds, hbounds = phase_bounds(test.anchor_config()), phase_bounds(holdout_test.anchor_config())
+    analyses = []
+    for i, (reps, hold) in enumerate(measured_setups):
+        nrng = np.random.default_rng([seed, i])
+        meas = [force_features(noisy_frame(results[s.key()]["series"], noise_rel, nrng), bounds) for s in reps]
+        hmeas = [force_features(noisy_frame(results[hold.key()]["series"], noise_rel, nrng), hbounds)]
+        analyses.append(dg.analyse(diag, results, meas, False, hmeas))
+    verify = [s for a in analyses for s in dg.verification_setups(diag, a, pair=False)]
+    results.update(run_all(store, verify, jobs, threads, progress, "selfcheck verification"))
+    rows = []
+    for (e, m), a in zip(drawn, analyses):
+        first = a["effects"][0]
+        sh = dg.shrink(diag, a, results, pair=False)["first"]
+        tied = [d["effects"][1] for d in a["indistinguishable"]]
+        verdict = ("right" if first["name"] == e.name else "wrong") + \
+            (f", flagged indistinguishable from {', '.join(tied)}" if tied else "")
+        rows.append({"true_effect": e.name, "true_magnitude": m, "first_ranked": first["name"],
+                     "recovered_magnitude": first["magnitude"], "magnitude_unit": e.unit,
+                     "magnitude_error": _magnitude_error(e, m, first["magnitude"]) if first["name"] == e.name else None,
+                     "score": first["score"], "margin_chi2": a["ranked"]["margin_chi2"],
+                     "indistinguishable_from": tied, "verdict": verdict,
+                     "fit_gap_closed": sh["fit_gap_closed"], "holdout_gap_closed": sh.get("holdout_gap_closed"),
+                     "ranking": [f["name"] for f in a["effects"]]})
+    names = [e.name for e in usable]
+    confusion = {t: {p: sum(1 for r in rows if r["true_effect"] == t and r["first_ranked"] == p) for p in names}
+                 for t in names}
+    right = [r for r in rows if r["true_effect"] == r["first_ranked"]]
+    unflagged = [r for r in rows if not r["indistinguishable_from"]]
+    closed = [r["holdout_gap_closed"] for r in rows if r["holdout_gap_closed"] is not None]
+    out = {"schema": "calib-gap-selfcheck-1", "seed": seed, "test": test.name, "holdout_test": holdout_test.name,
+           "card": card.name, "repeats": repeats, "noise_rel": noise_rel, "effects": names,
+           "skipped_effects": diag.skipped, "cases": rows,
+           "accuracy": len(right) / len(rows) if rows else None,
+           "accuracy_unflagged": (sum(1 for r in unflagged if r["true_effect"] == r["first_ranked"]) /
+                                  len(unflagged)) if unflagged else None,
+           "flagged_indistinguishable": len(rows) - len(unflagged),
+           "flagged_and_true_in_set": sum(1 for r in rows if r["indistinguishable_from"] and
+                                          (r["true_effect"] == r["first_ranked"] or
+                                           r["true_effect"] in r["indistinguishable_from"])),
+           "mean_holdout_gap_closed": float(np.mean(closed)) if closed else None,
+           "median_magnitude_error": float(np.median([r["magnitude_error"] for r in right])) if right else None,
+           "confusion": confusion,
+           "runs": {"count": len({s.key() for s in everything + verify}),
+                    "wall_s": sum(results[k]["wall_s"] for k in {s.key() for s in everything + verify}),
+                    "particles": sorted({results[s.key()]["particles"] for s in everything})},
+           "elapsed_s": time.perf_counter() - t0}
+    out = _clean(out)
+    write_json(os.path.join(out_dir, "selfcheck.json"), out)
+    return out

@@ -1,0 +1,121 @@
+"""The gap diagnosis' arithmetic on histories and fingerprints with known answers (no DEM)."""
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from calib.gap import model
+from calib.gap.effects import LIBRARY, select
+from calib.gap.effects.base import Effect, RunSetup
+from calib.gap.features import force_features, surface_features
+from dem.io.test_spec import load_test_spec
+
+
+def _history(peak=10.0, hold0=2.0, slope=25.0, perp_drag=0.5, pull=0.3):
+    """A piecewise-linear history of the micro test's motion with known features."""
+    cfg = load_test_spec("micro").anchor_config()
+    t1 = (cfg.clearance_m + cfg.depth_m) / cfg.insert_speed_m_s
+    t2 = t1 + cfg.drag_m / cfg.drag_speed_m_s
+    t3 = t2 + (cfg.clearance_m + cfg.depth_m) / cfg.retract_speed_m_s
+    t = np.arange(1, int(round((t3 + 0.02) * 1000)) + 1) / 1000.0
+    x = np.interp(t, [0, t1, t2, t3], [cfg.start_x_m, cfg.start_x_m, cfg.start_x_m + cfg.drag_m,
+                                       cfg.start_x_m + cfg.drag_m])
+    z = np.interp(t, [0, t1, t2, t3], [0.05, 0.05 - 0.03, 0.05 - 0.03, 0.05])
+    perp = np.where(t <= t1, peak * t / t1, np.where(t <= t2, perp_drag, np.where(t <= t3, -pull, 0.0)))
+    hold = np.where((t > t1) & (t <= t2), hold0 + slope * (x - cfg.start_x_m), 0.0)
+    return pd.DataFrame({"t_s": t, "x_m": x, "z_m": z, "holding_N": hold, "perpendicular_N": perp}), \
+        (t1, t2, t3, t3 + 0.02), cfg
+
+
+def test_force_features_of_a_known_history():
+    frame, bounds, cfg = _history()
+    f = force_features(frame, bounds)
+    stroke = cfg.clearance_m + cfg.depth_m
+    # the 10 ms running mean blunts the corner: the peak is the ramp's mean over the last 10 ms
+    assert f["peak_insertion_N"] == pytest.approx(10.0 * (1 - 0.005 / bounds[0]), rel=0.005)
+    assert f["insertion_work_J"] == pytest.approx(0.5 * 10.0 * stroke, rel=0.03)  # triangle
+    assert f["holding_buildup_N_per_m"] == pytest.approx(25.0, rel=0.02)
+    assert f["mean_holding_N"] == pytest.approx(2.0 + 25.0 * cfg.drag_m / 2, rel=0.02)
+    assert f["mean_perpendicular_drag_N"] == pytest.approx(0.5, rel=0.05)
+    assert f["peak_disengagement_N"] == pytest.approx(0.3, rel=0.05)
+    assert f["full_depth_insertion_N"] == pytest.approx(0.95 * 10.0, rel=0.01)
+
+
+def test_surface_features_of_a_known_trench_and_mound():
+    test = load_test_spec("micro")
+    x = np.linspace(-0.06, 0.06, 61)
+    y = np.linspace(-0.04, 0.04, 21)
+    hm = np.full((x.size, y.size), 0.04)
+    m = test.motion
+    corridor = np.abs(y) < 0.035          # the three rods span |y| < 28 mm; the corridor adds 5 mm
+    in_drag = (x > m["start_x_m"]) & (x < m["start_x_m"] + m["drag_m"])
+    hm[np.ix_(in_drag, corridor)] = 0.04 - 0.012
+    ahead = (x > m["start_x_m"] + m["drag_m"]) & (x < m["start_x_m"] + m["drag_m"] + 0.01)
+    hm[np.ix_(ahead, corridor)] = 0.04 + 0.008
+    s = surface_features(hm, x, y, test)
+    assert s["trench_depth_m"] == pytest.approx(0.012, abs=1e-6)
+    assert s["mound_height_m"] == pytest.approx(0.008, abs=1e-6)
+
+
+def _fake_effect(name, scale="linear", baseline=0.0):
+    return Effect(name, "-", name, baseline, lambda s, m: s, lambda c: (0.5, 1.0), lambda c: (0, 1),
+                  scale=scale)
+
+
+FEATS = ["a", "b", "c", "d"]
+
+
+def _response(effect, per_unit):
+    pts = [(0.0, {f: 10.0 for f in FEATS})]
+    for m in (0.5, 1.0):
+        pts.append((m, {f: 10.0 + m * per_unit[f] for f in FEATS}))
+    return model.Response(effect, pts)
+
+
+def test_ranking_recovers_effect_and_magnitude_and_flags_twins():
+    ea, eb, ec = _fake_effect("A"), _fake_effect("B"), _fake_effect("C")
+    ra = _response(ea, {"a": 4, "b": 0, "c": -2, "d": 1})
+    rb = _response(eb, {"a": 0, "b": 3, "c": 2, "d": 0})
+    rc = _response(ec, {"a": 4.1, "b": 0.05, "c": -2, "d": 1})       # a near twin of A
+    base = {f: 10.0 for f in FEATS}
+    sigma = {f: 0.1 for f in FEATS}
+    measured = {f: base[f] + 0.7 * d for f, d in {"a": 4, "b": 0, "c": -2, "d": 1}.items()}
+    out = model.rank([rb, ra], measured, base, sigma, FEATS)
+    assert out["fits"][0]["name"] == "A"
+    assert out["fits"][0]["magnitude"] == pytest.approx(0.7, abs=0.01)
+    assert out["fits"][0]["score"] > 0.99 and out["fits"][1]["score"] < 0.5
+    assert out["tied_with_first"] == []
+    assert set(out["fits"][0]["explains"]) == {"a", "c", "d"}
+    twins = model.rank([ra, rb, rc], measured, base, sigma, FEATS)
+    assert {twins["fits"][0]["name"], twins["tied_with_first"][0]} == {"A", "C"}
+
+
+def test_log_effect_interpolates_in_log_magnitude():
+    e = Effect("S", "x", "s", 1.0, lambda s, m: s, lambda c: (0.5, 2.0), lambda c: (0.5, 2.0), scale="log")
+    r = model.Response(e, [(1.0, {"a": 0.0}), (0.5, {"a": -1.0}), (2.0, {"a": 1.0})])
+    assert r.delta(math.sqrt(2.0), "a") == pytest.approx(0.5)
+    assert r.delta(1.0 / math.sqrt(2.0), "a") == pytest.approx(-0.5)
+
+
+def test_library_names_and_effects_change_what_they_say():
+    assert {"rolling_resistance", "reforming_cohesion", "packing_density", "particle_size", "stiffness",
+            "tool_friction", "tip_shape", "local_damping"} <= set(LIBRARY)
+    from dem.io.card import load_card
+    card = load_card(None).data
+    test = load_test_spec("micro").data
+    base = RunSetup(card=card, test=test)
+    assert LIBRARY["tool_friction"].apply(base, 0.2).card["tool"]["friction"] == pytest.approx(card["tool"]["friction"] + 0.2)
+    assert LIBRARY["stiffness"].apply(base, 2.0).card["contact"]["kn_N_per_m"] == 2 * card["contact"]["kn_N_per_m"]
+    assert LIBRARY["tip_shape"].apply(base, 1.0).test["tool"]["primitives"][0]["caps"] == "round"
+    assert LIBRARY["local_damping"].apply(base, 0.5).anchor == {"local_damping": 0.5}
+    pk = LIBRARY["packing_density"].apply(base, 0.5)
+    assert pk.fill_contact["friction"] == pytest.approx(0.5 * card["contact"]["friction"])
+    assert pk.bed_key() != base.bed_key() and pk.key() != base.key()
+    big = LIBRARY["particle_size"].apply(base, 1.25)
+    assert big.card["classes"][0]["radius"]["r_max_m"] == pytest.approx(1.25 * card["classes"][0]["radius"]["r_max_m"])
+    # effects that do not touch the bed share its key (one fill serves them all)
+    for name in ("tool_friction", "tip_shape", "local_damping"):
+        assert LIBRARY[name].apply(base, LIBRARY[name].design(card)[-1]).bed_key() == base.bed_key()
+    with pytest.raises(ValueError, match="unknown effect 'grain_shape'"):
+        select("tool_friction,grain_shape")

@@ -8,10 +8,11 @@ import pytest
 
 from calib.gap.measured import GapInputError, check_run, phase_bounds, planned_path, read_run
 from dem.io.test_spec import load_test_spec
+from dem.trials.replay import anchor_config_for
 
 
 def _good_run(test="micro", n=800):
-    cfg = load_test_spec(test).anchor_config()
+    cfg = anchor_config_for(load_test_spec(test))
     bounds = phase_bounds(cfg)
     t = np.linspace(0.0, bounds[3], n)
     x, dz = planned_path(cfg, t)

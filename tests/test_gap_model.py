@@ -10,18 +10,20 @@ from calib.gap.effects import LIBRARY, select
 from calib.gap.effects.base import Effect, RunSetup
 from calib.gap.features import force_features, surface_features
 from dem.io.test_spec import load_test_spec
+from dem.trials.replay import anchor_config_for
 
 
 def _history(peak=10.0, hold0=2.0, slope=25.0, perp_drag=0.5, pull=0.3):
     """A piecewise-linear history of the micro test's motion with known features."""
-    cfg = load_test_spec("micro").anchor_config()
+    cfg = anchor_config_for(load_test_spec("micro"))
     t1 = (cfg.clearance_m + cfg.depth_m) / cfg.insert_speed_m_s
     t2 = t1 + cfg.drag_m / cfg.drag_speed_m_s
     t3 = t2 + (cfg.clearance_m + cfg.depth_m) / cfg.retract_speed_m_s
     t = np.arange(1, int(round((t3 + 0.02) * 1000)) + 1) / 1000.0
     x = np.interp(t, [0, t1, t2, t3], [cfg.start_x_m, cfg.start_x_m, cfg.start_x_m + cfg.drag_m,
                                        cfg.start_x_m + cfg.drag_m])
-    z = np.interp(t, [0, t1, t2, t3], [0.05, 0.05 - 0.03, 0.05 - 0.03, 0.05])
+    stroke = cfg.clearance_m + cfg.depth_m
+    z = np.interp(t, [0, t1, t2, t3], [0.06, 0.06 - stroke, 0.06 - stroke, 0.06])
     perp = np.where(t <= t1, peak * t / t1, np.where(t <= t2, perp_drag, np.where(t <= t3, -pull, 0.0)))
     hold = np.where((t > t1) & (t <= t2), hold0 + slope * (x - cfg.start_x_m), 0.0)
     return pd.DataFrame({"t_s": t, "x_m": x, "z_m": z, "holding_N": hold, "perpendicular_N": perp}), \

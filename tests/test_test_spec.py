@@ -10,6 +10,7 @@ from dem.io.test_spec import BUILT_IN, load_test_spec
 from dem.io.test_spec import test_spec_from_dict as spec_from
 from dem.trials.anchor import paper_config, quick_config
 from dem.trials.fill import paper_spec, quick_spec
+from dem.trials.replay import anchor_config_for, fill_spec_for
 
 EXAMPLE = {"schema_version": 1,
            "bin_m": {"length": 0.24, "width": 0.12, "bed_depth": 0.055},
@@ -22,12 +23,12 @@ EXAMPLE = {"schema_version": 1,
 def test_the_issue_example_is_accepted_and_maps_to_fill_and_motion():
     spec = spec_from(EXAMPLE)
     card = load_card(None)
-    fill = spec.fill_spec(card)
+    fill = fill_spec_for(spec, card)
     assert (fill.length_m, fill.width_m) == (0.24, 0.12)
     (cls, n), = fill.layers
     # 0.24 x 0.12 x 0.055 m x 0.60 / (4/3 pi E[r^3]), E[r^3] = (2.5^4 - 1) / (4 x 1.5) mm3 (uniform 1-2.5 mm)
     assert cls == "fine" and n == pytest.approx(0.24 * 0.12 * 0.055 * 0.60 / (4 / 3 * 3.14159 * 6.344e-9), rel=0.02)
-    cfg = spec.anchor_config()
+    cfg = anchor_config_for(spec)
     assert (cfg.start_x_m, cfg.clearance_m, cfg.depth_m, cfg.drag_m) == (-0.07, 0.01, 0.04, 0.12)
     assert spec.tool.name == "three_rod"
 
@@ -43,10 +44,10 @@ def test_tool_as_object_and_as_path(tmp_path):
 
 def test_built_ins_reproduce_the_scales_exactly():
     card = load_card(None)
-    assert load_test_spec("paper").fill_spec(card) == paper_spec()
-    assert load_test_spec("quick").fill_spec(card) == quick_spec()
+    assert fill_spec_for(load_test_spec("paper"), card) == paper_spec()
+    assert fill_spec_for(load_test_spec("quick"), card) == quick_spec()
     for name, cfg in (("paper", paper_config()), ("quick", quick_config())):
-        got = load_test_spec(name).anchor_config()
+        got = anchor_config_for(load_test_spec(name))
         for k in ("depth_m", "drag_m", "clearance_m", "insert_speed_m_s", "drag_speed_m_s",
                   "retract_speed_m_s", "hold_s", "orientation_deg"):
             assert getattr(got, k) == getattr(cfg, k), (name, k)

@@ -26,12 +26,15 @@ def add_arguments(p) -> None:
                    help="height map of the surface after the pass (m above the floor)")
     p.add_argument("--effects", metavar="NAME,...", default=None,
                    help="effects to consider (default: all of the library)")
-    p.add_argument("--sim-seeds", type=int, default=2, help="bed seeds of the baseline simulation (>= 1)")
+    p.add_argument("--sim-seeds", type=int, default=None,
+                   help="bed seeds of the baseline simulation (>= 1; default 2, selfcheck 3)")
     p.add_argument("--no-hopper-check", action="store_true",
                    help="do not run a hopper trial with the leading effect's fitted card")
     p.add_argument("--cases", type=int, default=12, help="selfcheck: number of cases (>= 1)")
     p.add_argument("--seed", type=int, default=0, help="selfcheck: seed of the drawn cases")
-    p.add_argument("--repeats", type=int, default=2, help="selfcheck: measured repeats per case (>= 1)")
+    p.add_argument("--repeats", type=int, default=5, help="selfcheck: measured repeats per case (>= 1)")
+    p.add_argument("--fingerprint-seeds", type=int, default=1,
+                   help="bed seeds each fingerprint is averaged over (<= --sim-seeds; selfcheck: all)")
     p.add_argument("--noise", type=float, default=0.03,
                    help="selfcheck: measurement noise, fraction of the largest force, in [0, 0.5]")
     p.add_argument("--storage", metavar="URL", default=None,
@@ -45,6 +48,10 @@ def add_arguments(p) -> None:
 
 
 def _check(a) -> None:
+    if a.sim_seeds is None:
+        a.sim_seeds = 3 if a.mode == "selfcheck" else 2
+    if a.repeats > 10:
+        raise MeasurementError(f"--repeats must be in [1, 10], got {a.repeats}")
     for name, v, lo in (("--sim-seeds", a.sim_seeds, 1), ("--cases", a.cases, 1), ("--repeats", a.repeats, 1),
                         ("--jobs", a.jobs, 1), ("--threads", a.threads, 1)):
         if v < lo:
@@ -91,7 +98,8 @@ def run(a) -> int:
     if a.mode == "selfcheck":
         from calib.gap.selfcheck import run_selfcheck
         out = run_selfcheck(a.cases, a.seed, a.out, test, card, effects, a.storage, a.repeats, a.noise,
-                            jobs=a.jobs, threads=a.threads, progress=not a.no_progress)
+                            sim_seeds=a.sim_seeds, jobs=a.jobs, threads=a.threads,
+                            progress=not a.no_progress)
         if a.json:
             print(json.dumps(out, indent=2))
         else:
@@ -105,6 +113,7 @@ def run(a) -> int:
             raise MeasurementError(f"measured run {p!r} does not exist")
     gap = run_gap(a.measured, test, card, a.out, holdout=a.holdout, holdout_test=holdout_test,
                   surface=a.surface, effects=effects, storage=a.storage, sim_seeds=a.sim_seeds,
+                  fingerprint_seeds=a.fingerprint_seeds,
                   jobs=a.jobs, threads=a.threads, progress=not a.no_progress,
                   check_hopper=not a.no_hopper_check)
     if a.json:

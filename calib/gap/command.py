@@ -10,6 +10,7 @@ from calib.gap import diagnose as dg
 from calib.gap.measured import GapInputError, phase_bounds
 from calib.gap.runs import RunStore, run_all
 from dem.util.files import write_json
+from dem.trials.replay import anchor_config_for
 
 SCHEMA = "calib-gap-1"
 
@@ -55,7 +56,7 @@ def _statement(analysis: dict, skipped: dict) -> str:
 
 
 def run_gap(measured, test, card, out_dir, holdout=None, holdout_test=None, surface=None,
-            effects=None, storage=None, sim_seeds=2, jobs=1, threads=1, progress=True,
+            effects=None, storage=None, sim_seeds=2, fingerprint_seeds=1, jobs=1, threads=1, progress=True,
             check_hopper=True, log=None) -> dict:
     """Run the diagnosis (module docstring of :mod:`calib.gap.diagnose`); write gap.json and
     index.html into ``out_dir``; return the gap dict."""
@@ -75,7 +76,7 @@ def run_gap(measured, test, card, out_dir, holdout=None, holdout_test=None, surf
     if not cal.get("targets"):
         warnings.append("the card has no hopper targets (not a card from calib fit): a fitted effect "
                         "cannot be checked against the hopper calibration")
-    diag = dg.Diagnosis(card, test, effects, holdout_test if holdout else None, sim_seeds)
+    diag = dg.Diagnosis(card, test, effects, holdout_test if holdout else None, sim_seeds, fingerprint_seeds)
     store = open_store(storage, out_dir)
     before = set(store.results())
     results = run_all(store, diag.fingerprint_setups(), jobs, threads, progress, "gap fingerprints")
@@ -121,9 +122,9 @@ def run_gap(measured, test, card, out_dir, holdout=None, holdout_test=None, surf
     gap = _clean(gap)
     write_json(os.path.join(out_dir, "gap.json"), gap)
     from calib.gap.report import write_report
-    first_key = diag.at([first["name"]], [first["magnitude"]]).key()
+    first_key = diag.at([first["name"]], [first["magnitude"]], seed=0).key()
     write_report(out_dir, gap, frames, results[diag.base[0].key()]["series"],
-                 results[first_key]["series"], phase_bounds(test.anchor_config()))
+                 results[first_key]["series"], phase_bounds(anchor_config_for(test)))
     return gap
 
 

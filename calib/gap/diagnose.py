@@ -21,11 +21,12 @@ from calib.gap.effects.base import RunSetup
 from calib.gap.features import ALL_FEATURES, BY_NAME, FORCE_FEATURES, force_features, surface_features
 from calib.gap.measured import GapInputError, load_measured, phase_bounds, read_surface
 from calib.gap.runs import run_all
+from dem.trials.replay import anchor_config_for
 
 
 def measured_features(paths, test, surface=None) -> tuple[list[dict], list, list[str]]:
     """Features of each measured repeat (+ the surface's, added to each), frames, warnings."""
-    cfg = test.anchor_config()
+    cfg = anchor_config_for(test)
     frames, warnings = load_measured(paths, cfg)
     bounds = phase_bounds(cfg)
     feats = [force_features(f, bounds) for f in frames]
@@ -72,41 +73,48 @@ def shrink_rows(measured, sigma, before, after, feats) -> tuple[list[dict], floa
 class Diagnosis:
     """Set-ups, runs and analysis of one ``calib gap`` (see the module docstring)."""
 
-    def __init__(self, card, test, effects=None, holdout_test=None, sim_seeds: int = 2):
+    def __init__(self, card, test, effects=None, holdout_test=None, sim_seeds: int = 2,
+                 fingerprint_seeds: int = 1):
         self.card, self.test, self.holdout_test = card, test, holdout_test
         self.effects = effects if effects is not None else select(None)
         self.sim_seeds = int(sim_seeds)
+        self.fp_seeds = min(int(fingerprint_seeds), self.sim_seeds)
         self.base = [RunSetup(card=card.data, test=test.data, seed=s) for s in range(self.sim_seeds)]
         self.skipped = {}
-        self.designs = {}
+        self.designs = {}     # effect name -> [[set-up per fingerprint seed] per design magnitude]
         for e in self.effects:
             why = e.applicable(self.base[0])
             if why:
                 self.skipped[e.name] = why
                 continue
-            self.designs[e.name] = [e.apply(self.base[0], m) for m in e.design(card.data)]
-        self.holdout_base = RunSetup(card=card.data, test=holdout_test.data, seed=0) if holdout_test else None
+            self.designs[e.name] = [[e.apply(b, m) for b in self.base[:self.fp_seeds]]
+                                    for m in e.design(card.data)]
+        self.holdout_base = [RunSetup(card=card.data, test=holdout_test.data, seed=s)
+                             for s in range(self.fp_seeds)] if holdout_test else []
 
     def fingerprint_setups(self) -> list[RunSetup]:
-        out = list(self.base) + [s for v in self.designs.values() for s in v]
-        if self.holdout_base is not None:
-            out.append(self.holdout_base)
-        return out
+        out = list(self.base) + [s for v in self.designs.values() for seeds in v for s in seeds]
+        return out + self.holdout_base
 
     def responses(self, results) -> list:
+        """Each effect's response: features averaged over the fingerprint seeds, at the
+        baseline (the same seeds' baseline runs) and at each design magnitude."""
+        from calib.gap.model import stats
+        names = list(results[self.base[0].key()]["features"])
+        base = stats([results[b.key()]["features"] for b in self.base[:self.fp_seeds]], names)[0]
         out = []
-        base0 = results[self.base[0].key()]["features"]
         for e in self.effects:
             if e.name in self.skipped:
                 continue
-            pts = [(e.baseline, base0)] + [(m, results[s.key()]["features"])
-                                           for m, s in zip(e.design(self.card.data), self.designs[e.name])]
+            pts = [(e.baseline, base)]
+            for m, seeds in zip(e.design(self.card.data), self.designs[e.name]):
+                pts.append((m, stats([results[s.key()]["features"] for s in seeds], names)[0]))
             out.append(model.Response(e, pts))
         return out
 
-    def at(self, names, magnitudes, test=None) -> RunSetup:
-        """The set-up with effects ``names`` at ``magnitudes`` (seed 0), on ``test``."""
-        setup = RunSetup(card=self.card.data, test=(test or self.test).data, seed=0)
+    def at(self, names, magnitudes, test=None, seed: int = 0) -> RunSetup:
+        """The set-up with effects ``names`` at ``magnitudes`` on bed ``seed``, on ``test``."""
+        setup = RunSetup(card=self.card.data, test=(test or self.test).data, seed=seed)
         by_name = {e.name: e for e in self.effects}
         for n, m in zip(names, magnitudes):
             setup = by_name[n].apply(setup, m)
@@ -119,11 +127,16 @@ def analyse(diag: Diagnosis, results: dict, measured_list: list[dict], surface: 
     the verification runs, and what those runs must be (``verify``)."""
     names = [f.name for f in ALL_FEATURES]
     measured, sd_meas = model.stats(measured_list, names)
-    base, sd_sim = model.stats([results[s.key()]["features"] for s in diag.base], names)
+    base = model.stats([results[s.key()]["features"] for s in diag.base], names)[0]
+    groups = [[results[s.key()]["features"] for s in diag.base]] + \
+        [[results[s.key()]["features"] for s in seeds] for v in diag.designs.values() for seeds in v]
+    rel, dof = model.pooled_relative_sd(groups, names)
+    sd_sim = {n: rel[n] * abs(base[n]) for n in names}
     feats = _used_features(measured, base, surface)
     if not feats:
         raise GapInputError("no feature could be computed from both the measured and the simulated runs")
-    sigma, sd_used, notes = model.sigmas({f: measured[f] for f in feats}, sd_meas, len(measured_list), sd_sim)
+    sigma, sd_used, notes = model.sigmas({f: measured[f] for f in feats}, sd_meas, len(measured_list),
+                                         sd_sim, diag.fp_seeds, base)
     responses = diag.responses(results)
     ranked = model.rank(responses, measured, base, sigma, feats)
     pair = model.best_pair(responses, ranked, measured, base, sigma, feats)
@@ -147,9 +160,11 @@ def analyse(diag: Diagnosis, results: dict, measured_list: list[dict], surface: 
                 "magnitude": f["magnitude"], "magnitude_unit": f["unit"], "explains": f["explains"],
                 "prediction": f["prediction"]} for f in ranked["fits"]]
     return {"measured": measured, "sd_used": sd_used, "sigma": sigma, "base": base, "sd_sim": sd_sim,
+            "sd_sim_rel": rel, "sd_sim_dof": dof,
             "features_used": feats, "notes": notes, "ranked": ranked, "pair": pair,
             "effects": effects, "indistinguishable": indist,
-            "holdout_measured": model.stats(holdout_list, names) if holdout_list else None}
+            "holdout_measured": model.stats(holdout_list, names) if holdout_list else None,
+            "holdout_n": len(holdout_list or [])}
 
 
 def _separation_advice(sep: dict | None, measured_feats: list[str]) -> dict:
@@ -168,16 +183,21 @@ def verification_setups(diag: Diagnosis, analysis: dict, pair: bool = True) -> l
     """The runs that measure the shrink: the leading effect (and the best pair) at their fitted
     magnitudes on the test and, when given, the held-out test."""
     first = analysis["effects"][0]
-    out = [diag.at([first["name"]], [first["magnitude"]])]
-    if diag.holdout_test is not None:
-        out.append(diag.at([first["name"]], [first["magnitude"]], diag.holdout_test))
-    best = analysis["pair"] if pair else None
-    if best is not None:
-        pair = best
-        out.append(diag.at(pair["effects"], pair["magnitudes"]))
-        if diag.holdout_test is not None:
-            out.append(diag.at(pair["effects"], pair["magnitudes"], diag.holdout_test))
+    entries = [([first["name"]], [first["magnitude"]])]
+    if pair and analysis["pair"] is not None:
+        entries.append((analysis["pair"]["effects"], analysis["pair"]["magnitudes"]))
+    out = []
+    for names, mags in entries:
+        for seed in range(diag.fp_seeds):
+            out.append(diag.at(names, mags, seed=seed))
+            if diag.holdout_test is not None:
+                out.append(diag.at(names, mags, diag.holdout_test, seed))
     return out
+
+
+def _mean_features(results, setups) -> dict:
+    names = list(results[setups[0].key()]["features"])
+    return model.stats([results[s.key()]["features"] for s in setups], names)[0]
 
 
 def shrink(diag: Diagnosis, analysis: dict, results: dict, pair: bool = True) -> dict:
@@ -189,20 +209,24 @@ def shrink(diag: Diagnosis, analysis: dict, results: dict, pair: bool = True) ->
     entries = [("first", [first["name"]], [first["magnitude"]])]
     if pair and analysis["pair"] is not None:
         entries.append(("pair", analysis["pair"]["effects"], analysis["pair"]["magnitudes"]))
+    seeds = range(diag.fp_seeds)
+    base = _mean_features(results, diag.base[:diag.fp_seeds])
     for label, names, mags in entries:
-        after = results[diag.at(names, mags).key()]["features"]
-        rows, closed = shrink_rows(measured, sigma, analysis["base"], after, feats)
+        after = _mean_features(results, [diag.at(names, mags, seed=k) for k in seeds])
+        rows, closed = shrink_rows(measured, sigma, base, after, feats)
         item = {"effects": names, "magnitudes": mags, "fit": rows, "fit_gap_closed": closed,
                 "predicted_fit_gap_closed": shrink_rows(
                     measured, sigma, analysis["base"],
                     (analysis["pair"]["prediction"] if label == "pair" else first["prediction"]), feats)[1]}
         if diag.holdout_test is not None and analysis["holdout_measured"] is not None:
             hm, hsd = analysis["holdout_measured"]
-            hbase = results[diag.holdout_base.key()]["features"]
+            hbase = _mean_features(results, diag.holdout_base)
             hfeats = [f for f in feats if math.isfinite(hm.get(f, float("nan")))
                       and math.isfinite(hbase.get(f, float("nan")))]
-            hsig, _, _ = model.sigmas({f: hm[f] for f in hfeats}, hsd, 1, analysis["sd_sim"])
-            hafter = results[diag.at(names, mags, diag.holdout_test).key()]["features"]
+            hsig, _, _ = model.sigmas({f: hm[f] for f in hfeats}, hsd, analysis["holdout_n"],
+                                      {f: analysis["sd_sim_rel"][f] * abs(hbase[f]) for f in hfeats},
+                                      diag.fp_seeds, hbase)
+            hafter = _mean_features(results, [diag.at(names, mags, diag.holdout_test, k) for k in seeds])
             hrows, hclosed = shrink_rows(hm, hsig, hbase, hafter, hfeats)
             item.update(holdout=hrows, holdout_gap_closed=hclosed)
         out[label] = item

@@ -2,9 +2,13 @@
 
 Notation: for a feature f, ``measured[f]`` is the mean over measured repeats and ``sd_meas[f]``
 their sample standard deviation (one repeat: ``ASSUMED_REL_SD`` x |measured|, stated in the
-output). The simulation's baseline ``base[f]`` is the mean over its seeds and ``sd_sim[f]`` their
-scatter (one seed: taken equal to the measured scatter). The uncertainty of a gap is
-``sigma[f] = sqrt(sd_meas^2 / n_meas + sd_sim^2)``, floored at 2 % of |measured|.
+output). The simulation's baseline ``base[f]`` is the mean over its seeds; its scatter
+``sd_sim[f]`` (one seed everywhere: taken equal to the measured scatter). ``sd_sim`` is pooled over every group of runs that differ by bed seed only (the baseline's
+and each fingerprint's, :func:`pooled_relative_sd`, as a fraction of the feature), so that two or
+three seeds per group still give a usable estimate. The uncertainty of a gap is
+``sigma[f] = sqrt(sd_meas^2 / n_meas + sd_sim^2 / n_pred)`` (n_pred: seeds a prediction averages),
+floored at 2 % of the larger of |measured| and |simulated| and at a resolution floor per
+unit (``UNIT_FLOOR``).
 
 An effect's fingerprint is its response curve: for each design magnitude m_k (and the baseline
 m_0), the change ``delta_f(m_k) = run_f(m_k) - run_f(m_0)`` of every feature against the
@@ -27,6 +31,9 @@ import math
 import numpy as np
 
 ASSUMED_REL_SD = 0.15
+#: resolution floors of sigma by unit (a load cell's ~1 mN, a surface scan's 0.1 mm): a feature
+#: that is ~0 in both the data and the simulation must not get a vanishing uncertainty
+UNIT_FLOOR = {"N": 1e-3, "J": 1e-5, "N/m": 0.05, "m": 1e-4}
 DISTINCT_CHI2 = 4.0
 FLOOR_REL = 0.02
 GRID = 121
@@ -42,19 +49,41 @@ def stats(values: list[dict], names: list[str]) -> tuple[dict, dict]:
     return mean, sd
 
 
-def sigmas(measured: dict, sd_meas: dict, n_meas: int, sd_sim: dict) -> tuple[dict, dict, list]:
-    """(sigma per feature, measured sd used, notes on what was assumed)."""
+def pooled_relative_sd(groups: list[list[dict]], names: list[str]) -> tuple[dict, int]:
+    """Seed-to-seed scatter of the simulation as a fraction of each feature's mean, pooled over
+    groups of runs that differ by bed seed only (the baseline's and each fingerprint's):
+    sqrt(sum (n_g - 1) s_g^2 / sum (n_g - 1)) with s_g = sd_g / |mean_g|; (dict, degrees of freedom)."""
+    out, dof = {}, 0
+    for n in names:
+        num, den = 0.0, 0
+        for g in groups:
+            v = np.array([d[n] for d in g if d.get(n) is not None and math.isfinite(d[n])], float)
+            if v.size > 1 and abs(v.mean()) > 0:
+                num += (v.size - 1) * (v.std(ddof=1) / abs(v.mean())) ** 2
+                den += v.size - 1
+        out[n] = math.sqrt(num / den) if den else float("nan")
+        dof = max(dof, den)
+    return out, dof
+
+
+def sigmas(measured: dict, sd_meas: dict, n_meas: int, sd_sim: dict, n_pred: int = 1,
+           base: dict | None = None) -> tuple[dict, dict, list]:
+    """(sigma per feature, measured sd used, notes on what was assumed). ``sd_sim`` is one
+    run's seed-to-seed scatter; the prediction is a mean over ``n_pred`` seeds."""
     notes = []
     sd_used, sig = {}, {}
     for f, m in measured.items():
         s = sd_meas.get(f, float("nan"))
         if not math.isfinite(s):
-            s = ASSUMED_REL_SD * abs(m)
+            s = ASSUMED_REL_SD * max(abs(m), abs(base.get(f, 0.0)) if base else 0.0)
         sd_used[f] = s
         ss = sd_sim.get(f, float("nan"))
         if not math.isfinite(ss):
             ss = s
-        sig[f] = max(math.sqrt(s * s / max(n_meas, 1) + ss * ss), FLOOR_REL * abs(m), 1e-12)
+        from calib.gap.features import BY_NAME
+        floor = max(FLOOR_REL * max(abs(m), abs(base.get(f, 0.0)) if base else 0.0),
+                    UNIT_FLOOR.get(BY_NAME[f].unit, 0.0) if f in BY_NAME else 0.0)
+        sig[f] = max(math.sqrt(s * s / max(n_meas, 1) + ss * ss / max(n_pred, 1)), floor, 1e-12)
     if n_meas < 2:
         notes.append(f"one measured repeat: its scatter is assumed to be {ASSUMED_REL_SD:.0%} of each "
                      f"feature (z = gap / that)")

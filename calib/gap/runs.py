@@ -53,6 +53,7 @@ def execute(setup: RunSetup, beds_dir: str, threads: int | None = 1) -> dict:
     from dem.trials.anchor import force_frame, run_anchor  # noqa: F401 (force_frame: columns)
     from dem.trials.bed import load_bed
     from dem.trials.fill import run_fill
+    from dem.trials.replay import anchor_config_for, fill_spec_for
     import tempfile
 
     t0 = time.perf_counter()
@@ -61,10 +62,10 @@ def execute(setup: RunSetup, beds_dir: str, threads: int | None = 1) -> dict:
     os.makedirs(beds_dir, exist_ok=True)
     bed_path = os.path.join(beds_dir, f"{setup.bed_key()}.npz")
     fill_card = card.with_values(**setup.fill_contact) if setup.fill_contact else card
-    fill = run_fill(bed_path, card=fill_card, spec=test.fill_spec(card), seed=setup.seed,
+    fill = run_fill(bed_path, card=fill_card, spec=fill_spec_for(test, card), seed=setup.seed,
                     threads=threads, progress=False, log=_quiet)
     bed = load_bed(bed_path, card)
-    cfg = test.anchor_config(checkpoint_every_s=0.0, **setup.anchor)
+    cfg = anchor_config_for(test, checkpoint_every_s=0.0, **setup.anchor)
     with tempfile.TemporaryDirectory(prefix="gap-run-") as tmp:
         summary = run_anchor(tmp, bed, card=card, tool=test.tool, cfg=cfg, threads=threads,
                              progress=False, plots=False, log=_quiet)

@@ -1,11 +1,14 @@
 """``calib gap selfcheck``: the diagnosis run blind on data whose effect is known.
 
 For each case (drawn from ``--seed``: the same seed gives the same cases): an effect of the
-library and a magnitude between 40 % and 100 % of the way from the baseline to one end of its
-design range; "measured" data = ``repeats`` simulated runs with the effect on, each on its own bed
-(seeds 1000 + 10 case + repeat, never the diagnosis' own seeds 0 and 1), with white measurement
+library and a magnitude between 50 % and 100 % of the way from the baseline to the far end of its
+design range (on either side of the baseline when it has two); The card is the given one with only the particle classes the test's layers use (the micro test:
+the seed card's coarse class), so the time step follows those grains. The diagnosis uses
+``sim_seeds`` (3) bed seeds for its baseline and for every fingerprint (averaged). "Measured"
+data = ``repeats`` (5, as the seed's tests) simulated runs with the effect on, each on its own bed
+(seeds 1000 + 10 case + repeat, never the diagnosis' own seeds 0, 1, 2), with white measurement
 noise of ``noise_rel`` x the run's largest force added to every 200 Hz sample; a held-out condition
-(the same test at ``holdout_depth`` x its depth) made the same way from the first repeat's bed.
+(the same test at ``holdout_depth`` x its depth) made the same way on the same beds.
 The diagnosis gets the baseline card only and the fitting condition's data, ranks the effects,
 fits the first one's magnitude, and the gap it closes is measured on the held-out condition by a
 run at that magnitude.
@@ -16,6 +19,7 @@ magnitude, held-out gap closed, indistinguishable flags), the confusion matrix, 
 """
 from __future__ import annotations
 
+import json
 import math
 import os
 import time
@@ -30,6 +34,7 @@ from calib.gap.features import force_features
 from calib.gap.measured import phase_bounds
 from calib.gap.runs import run_all
 from dem.util.files import write_json
+from dem.trials.replay import anchor_config_for
 
 
 def draw_case(effects, card: dict, rng: np.random.Generator) -> tuple:
@@ -39,8 +44,11 @@ def draw_case(effects, card: dict, rng: np.random.Generator) -> tuple:
     if e.discrete:
         return e, float(design[-1])
     ends = [d for d in (min(design), max(design)) if d != e.baseline]
+    below = [d for d in ends if d < e.baseline]
+    above = [d for d in ends if d > e.baseline]
+    ends = ([min(below)] if below else []) + ([max(above)] if above else [])   # far end per side
     end = ends[int(rng.integers(len(ends)))]
-    u = float(rng.uniform(0.4, 1.0))
+    u = float(rng.uniform(0.5, 1.0))
     if e.scale == "log":
         return e, float(math.exp(math.log(e.baseline) + u * (math.log(end) - math.log(e.baseline))))
     return e, float(e.baseline + u * (end - e.baseline))
@@ -63,12 +71,24 @@ def _magnitude_error(e, true_m: float, got: float) -> float:
     return abs(got - true_m) / max(abs(true_m - e.baseline), 1e-12)
 
 
+def card_for_test(card, test):
+    """The card with only the particle classes the test's layers use (its time step then
+    follows those grains, not a finer class the bed does not hold)."""
+    from dem.io.card import card_from_dict
+    used = {layer["class"] for layer in test.data.get("layers") or []} or {card.classes[0].name}
+    d = json.loads(json.dumps(card.data))
+    d["classes"] = [c for c in d["classes"] if c["name"] in used]
+    d["name"] = (card.name + "-" + "-".join(sorted(used)))[:80]
+    return card_from_dict(d)
+
+
 def run_selfcheck(cases: int, seed: int, out_dir: str, test, card, effects, storage=None,
-                  repeats: int = 2, noise_rel: float = 0.03, holdout_depth: float = 0.6,
-                  jobs: int = 1, threads: int = 1, progress: bool = True) -> dict:
+                  repeats: int = 5, noise_rel: float = 0.03, holdout_depth: float = 0.6,
+                  sim_seeds: int = 3, jobs: int = 1, threads: int = 1, progress: bool = True) -> dict:
     t0 = time.perf_counter()
+    card = card_for_test(card, test)
     holdout_test = test.with_motion(depth_m=holdout_depth * test.motion["depth_m"])
-    diag = dg.Diagnosis(card, test, effects, holdout_test, sim_seeds=2)
+    diag = dg.Diagnosis(card, test, effects, holdout_test, sim_seeds=sim_seeds, fingerprint_seeds=sim_seeds)
     usable = [e for e in diag.effects if e.name not in diag.skipped]
     rng = np.random.default_rng(seed)
     drawn = [draw_case(usable, card.data, rng) for _ in range(cases)]
@@ -76,17 +96,18 @@ def run_selfcheck(cases: int, seed: int, out_dir: str, test, card, effects, stor
     for i, (e, m) in enumerate(drawn):
         reps = [e.apply(RunSetup(card=card.data, test=test.data, seed=1000 + 10 * i + r), m)
                 for r in range(repeats)]
-        hold = e.apply(RunSetup(card=card.data, test=holdout_test.data, seed=1000 + 10 * i), m)
+        hold = [e.apply(RunSetup(card=card.data, test=holdout_test.data, seed=1000 + 10 * i + r), m)
+                for r in range(repeats)]
         measured_setups.append((reps, hold))
     store = open_store(storage, out_dir)
-    everything = diag.fingerprint_setups() + [s for reps, h in measured_setups for s in reps + [h]]
+    everything = diag.fingerprint_setups() + [s for reps, h in measured_setups for s in reps + h]
     results = run_all(store, everything, jobs, threads, progress, "selfcheck runs")
-    bounds, hbounds = phase_bounds(test.anchor_config()), phase_bounds(holdout_test.anchor_config())
+    bounds, hbounds = phase_bounds(anchor_config_for(test)), phase_bounds(anchor_config_for(holdout_test))
     analyses = []
     for i, (reps, hold) in enumerate(measured_setups):
         nrng = np.random.default_rng([seed, i])
         meas = [force_features(noisy_frame(results[s.key()]["series"], noise_rel, nrng), bounds) for s in reps]
-        hmeas = [force_features(noisy_frame(results[hold.key()]["series"], noise_rel, nrng), hbounds)]
+        hmeas = [force_features(noisy_frame(results[s.key()]["series"], noise_rel, nrng), hbounds) for s in hold]
         analyses.append(dg.analyse(diag, results, meas, False, hmeas))
     verify = [s for a in analyses for s in dg.verification_setups(diag, a, pair=False)]
     results.update(run_all(store, verify, jobs, threads, progress, "selfcheck verification"))

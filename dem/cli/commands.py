@@ -150,11 +150,12 @@ def _cmd_fill(args) -> int:
     from dem.trials.fill import run_fill, spec_for_scale
     from dem.io.card import load_card
     from dem.io.test_spec import check_card_classes, load_test_spec
+    from dem.trials.replay import anchor_config_for, fill_spec_for
     card = load_card(args.card)
     if args.test is not None:
         test = load_test_spec(args.test)
         check_card_classes(test, card)
-        spec = test.fill_spec(card)
+        spec = fill_spec_for(test, card)
     else:
         spec = spec_for_scale(args.scale)
     if args.threads is not None and args.threads < 1:
@@ -212,6 +213,7 @@ def _cmd_anchor(args) -> int:
     if args.threads is not None and args.threads < 1:
         raise ValueError(f"--threads must be >= 1, got {args.threads}")
     from dem.io.test_spec import check_card_classes, load_test_spec
+    from dem.trials.replay import anchor_config_for, fill_spec_for
     card = load_card(args.card)
     test = load_test_spec(args.test) if args.test is not None else None
     if test is not None:
@@ -228,8 +230,8 @@ def _cmd_anchor(args) -> int:
         if v is not None:
             kw[key] = v
     if test is not None:
-        cfg = test.anchor_config(**kw)
-        fill_spec = test.fill_spec(card)
+        cfg = anchor_config_for(test, **kw)
+        fill_spec = fill_spec_for(test, card)
     else:
         cfg = (paper_config if args.scale == "paper" else quick_config)(
             orientation_deg=args.orientation or 0.0, **kw)

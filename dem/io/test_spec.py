@@ -22,12 +22,12 @@ it is also the reference point's height); ``depth_m`` how far the reference poin
 mean surface. A layer given by ``thickness_m`` gets ``thickness x L x W x 0.60 / mean grain
 volume`` particles of its class (0.60: the solid fraction of a settled random packing; the fill
 reports the surface it reached). The bed itself is made by ``dem fill`` (layers settled one after
-another, as the seed's bin).
+another, as the seed's bin); :mod:`dem.trials.replay` turns a spec into the fill and the motion.
 
 Built-in specs: ``paper`` (the seed's bin and motion: 50 x 25 cm, 4 layers, insert 5 cm, drag
 20 cm), ``quick`` (a 16 x 8 cm section with a tenth of the particles per area, 3 cm, 8 cm at
-0.2 m/s) and ``micro`` (a 12 x 8 cm bin of coarse grains only, 2.5 cm, 6 cm at 0.2 m/s: about
-1,000 particles; the gap diagnosis' self-check). ``paper`` and ``quick`` reproduce the fills and
+0.2 m/s) and ``micro`` (a 12 x 8 cm bin of about 940 coarse grains (2.5-5 mm radii) ~5.5 cm
+deep; 3 cm, 6 cm at 0.2 m/s; the gap diagnosis' self-check). ``paper`` and ``quick`` reproduce the fills and
 motions of ``--scale paper`` and ``--scale quick`` exactly.
 """
 from __future__ import annotations
@@ -68,11 +68,11 @@ BUILT_IN = {
               "layers": [{"class": "coarse", "count": 500}, {"class": "coarse", "count": 500},
                          {"class": "fine", "count": 2000}, {"class": "fine", "count": 2000}]},
     "micro": {"schema_version": 1, "name": "micro",
-              "bin_m": {"length": 0.12, "width": 0.08, "bed_depth": 0.04, "height": 0.07},
+              "bin_m": {"length": 0.12, "width": 0.08, "bed_depth": 0.05, "height": 0.08},
               "tool": "three_rod", "orientation_deg": 0.0,
-              "motion": {"start_x_m": -0.035, "clearance_m": 0.005, "depth_m": 0.025, "drag_m": 0.06,
+              "motion": {"start_x_m": -0.035, "clearance_m": 0.005, "depth_m": 0.03, "drag_m": 0.06,
                          "insert_speed_m_s": 0.2, "drag_speed_m_s": 0.2, "retract_speed_m_s": 0.2},
-              "layers": [{"class": "coarse", "thickness_m": 0.03}]},
+              "layers": [{"class": "coarse", "thickness_m": 0.04}]},
 }
 
 
@@ -124,7 +124,7 @@ class TestSpec:
         return float(b.get("height", max(b["bed_depth"] + 0.045, 1.2 * b["bed_depth"])))
 
     def layers(self, card) -> list:
-        """[(class name, count)] from the bottom, for :class:`dem.trials.fill.FillSpec`."""
+        """[(class name, count)] from the bottom, for ``dem.trials.fill.FillSpec``."""
         spec = self.data.get("layers") or [{"class": card.classes[0].name,
                                              "thickness_m": self.bin["bed_depth"]}]
         out = []
@@ -139,26 +139,10 @@ class TestSpec:
             out.append((layer["class"], max(1, int(round(n)))))
         return out
 
-    def fill_spec(self, card):
-        """The :class:`dem.trials.fill.FillSpec` that makes this test's bed with ``card``."""
-        from dem.trials.fill import FillSpec, paper_spec, quick_spec
-        if self.name in ("paper", "quick") and self.data == _resolved(BUILT_IN[self.name]):
-            return paper_spec() if self.name == "paper" else quick_spec()
-        return FillSpec(length_m=self.bin["length"], width_m=self.bin["width"],
-                        height_m=self.height_m, layers=self.layers(card), scale=f"test:{self.name}")
-
-    def anchor_config(self, **overrides):
-        """The :class:`dem.trials.anchor.AnchorConfig` of this test's motion; ``clearance_m``
-        is converted from the tool's lowest point to its reference point."""
-        from dem.trials.anchor import AnchorConfig
-        m = self.motion
-        lift = -min(self.tool.lowest_z, 0.0)   # reference point above the tool's lowest point
-        kw = dict(depth_m=m["depth_m"], drag_m=m["drag_m"], clearance_m=m["clearance_m"] + lift,
-                  insert_speed_m_s=m["insert_speed_m_s"], drag_speed_m_s=m["drag_speed_m_s"],
-                  retract_speed_m_s=m["retract_speed_m_s"], hold_s=m.get("hold_s", 0.02),
-                  orientation_deg=self.data["orientation_deg"], start_x_m=m["start_x_m"])
-        kw.update(overrides)
-        return AnchorConfig(**kw)
+    @property
+    def is_built_in(self) -> bool:
+        """True for an unchanged built-in spec (``paper`` and ``quick`` then reproduce --scale)."""
+        return self.name in BUILT_IN and self.data == _resolved(BUILT_IN[self.name])
 
     def with_tool(self, tool_dict: dict) -> "TestSpec":
         d = copy.deepcopy(self.data)

@@ -1,7 +1,8 @@
 """``particle_size``: resolution (coarse-graining): grains larger or smaller than the card's.
 
 Magnitude: the factor on every radius of every class (1 = the card's); the bed is filled again
-to the same depth, so the particle count changes by about 1/factor^3.
+to the same depth: layers given by thickness keep it, layers given by count get count/factor^3
+particles, so the particle count changes by about 1/factor^3 either way.
 """
 import copy
 
@@ -22,7 +23,11 @@ def _apply(setup, m):
     card = copy.deepcopy(setup.card)
     for c in card["classes"]:
         c["radius"] = _scale_radius(c["radius"], m)
-    return setup.replace(card=card)
+    test = copy.deepcopy(setup.test)
+    for layer in test.get("layers") or []:
+        if "count" in layer:
+            layer["count"] = max(1, int(round(layer["count"] / m ** 3)))
+    return setup.replace(card=card, test=test)
 
 
 EFFECT = Effect("particle_size", "x", __doc__.split("\n\n")[0].split(": ", 1)[1],

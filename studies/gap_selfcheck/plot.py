@@ -1,0 +1,66 @@
+"""Figures of a ``calib gap selfcheck`` result: confusion matrix, recovered vs true magnitude,
+held-out gap closed per case.
+
+    python studies/gap_selfcheck/plot.py --result DIR/selfcheck.json --out studies/gap_selfcheck
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--result", required=True)
+    p.add_argument("--out", required=True)
+    a = p.parse_args(argv)
+    d = json.load(open(a.result))
+    names = d["effects"]
+    cases = d["cases"]
+    mat = np.array([[d["confusion"][t][q] for q in names] for t in names], float)
+    fig, ax = plt.subplots(1, 3, figsize=(17, 5))
+    ax[0].imshow(mat, cmap="Blues")
+    for i in range(len(names)):
+        for j in range(len(names)):
+            if mat[i, j]:
+                ax[0].text(j, i, int(mat[i, j]), ha="center", va="center")
+    ax[0].set_xticks(range(len(names)), names, rotation=60, ha="right", fontsize=8)
+    ax[0].set_yticks(range(len(names)), names, fontsize=8)
+    ax[0].set_xlabel("first ranked")
+    ax[0].set_ylabel("true effect")
+    ax[0].set_title(f"confusion ({100 * d['accuracy']:.0f} % right, {len(cases)} cases)")
+    for c in cases:
+        if c["first_ranked"] == c["true_effect"]:
+            ax[1].plot(c["true_magnitude"], c["recovered_magnitude"], "o", label=c["true_effect"])
+    h, lab = ax[1].get_legend_handles_labels()
+    uniq = dict(zip(lab, h))
+    ax[1].legend(uniq.values(), uniq.keys(), fontsize=7)
+    lim = ax[1].get_xlim()
+    ax[1].plot(lim, lim, "k:", lw=0.8)
+    ax[1].set_xscale("symlog", linthresh=1.0)
+    ax[1].set_yscale("symlog", linthresh=1.0)
+    ax[1].set_xlabel("true magnitude (effect's unit)")
+    ax[1].set_ylabel("recovered magnitude")
+    ax[1].set_title("magnitude (cases ranked right)")
+    closed = [c["holdout_gap_closed"] if c["holdout_gap_closed"] is not None else np.nan for c in cases]
+    colors = ["tab:green" if c["first_ranked"] == c["true_effect"] else "tab:red" for c in cases]
+    ax[2].bar(range(len(cases)), np.clip(closed, -1, 1), color=colors)
+    ax[2].set_xticks(range(len(cases)), [c["true_effect"][:10] for c in cases], rotation=60, ha="right", fontsize=7)
+    ax[2].axhline(0, color="k", lw=0.6)
+    ax[2].set_ylabel("held-out gap closed (clipped to [-1, 1])")
+    ax[2].set_title(f"held-out (mean {100 * (d['mean_holdout_gap_closed'] or 0):.0f} %); green = ranked right")
+    fig.tight_layout()
+    os.makedirs(a.out, exist_ok=True)
+    fig.savefig(os.path.join(a.out, "selfcheck.png"), dpi=100)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -119,3 +119,22 @@ def test_report_opens_in_a_browser(gap_dir):
     assert "Gap diagnosis" in dom
     n_img = len(re.findall(r"<img ", page))
     assert n_img == 2 and f'data-images-ok="{n_img}"' in dom and 'data-images-broken="0"' in dom
+
+
+def test_a_worker_runs_what_the_plan_still_needs(gap_dir):
+    from calib.gap.effects import LIBRARY
+    from calib.gap.effects.base import RunSetup
+    from calib.gap.runs import RunStore
+    from dem.io.test_spec import load_test_spec
+    tmp, _, _ = gap_dir
+    url = f"sqlite:///{tmp / 'out' / 'gap_runs.db'}"
+    store = RunStore(url, str(tmp / "out" / "gap_beds"))
+    card = json.loads((tmp / "card.json").read_text())
+    extra = LIBRARY["tool_friction"].apply(
+        RunSetup(card=card, test=load_test_spec(str(tmp / "tiny.json")).data, seed=0), 0.3)
+    assert extra.key() not in store.results()
+    store.publish([extra])
+    r = _run(["calib.cli", "gap", "worker", "--storage", url, "--no-progress"], tmp)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "1 runs simulated" in r.stdout
+    assert extra.key() in RunStore(url, str(tmp / "out" / "gap_beds")).results()

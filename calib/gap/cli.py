@@ -89,9 +89,9 @@ def run(a) -> int:
             raise
         raise MeasurementError(str(exc)) from None
     if a.mode == "worker":
-        from calib.gap.runs import RunStore, work
-        from calib.fit.storage import resolve_url
-        store = RunStore(resolve_url(a.storage), os.path.join(os.getcwd(), "gap_beds"))
+        from calib.gap.command import open_store
+        from calib.gap.runs import work
+        store = open_store(a.storage, os.getcwd())   # beds beside a SQLite file, else ./gap_beds
         n = work(store, a.threads, not a.no_progress, log=lambda m: sys.stderr.write(m + "\n"))
         print(f"calib gap worker: {n} runs simulated; none left in the plan")
         return 0

@@ -66,11 +66,11 @@ def run_gap(measured, test, card, out_dir, holdout=None, holdout_test=None, surf
     if holdout and holdout_test is None:
         holdout_test = test
     warnings = []
-    meas_list, frames, w = dg.measured_features(measured, test, surface)
+    meas_list, frames, w, noise_sd = dg.measured_features(measured, test, surface)
     warnings += w
     hold_list = None
     if holdout:
-        hold_list, _, w = dg.measured_features(holdout, holdout_test)
+        hold_list, _, w, _ = dg.measured_features(holdout, holdout_test)
         warnings += w
     cal = (card.data.get("provenance") or {}).get("calibration") or {}
     if not cal.get("targets"):
@@ -80,9 +80,11 @@ def run_gap(measured, test, card, out_dir, holdout=None, holdout_test=None, surf
     store = open_store(storage, out_dir)
     before = set(store.results())
     results = run_all(store, diag.fingerprint_setups(), jobs, threads, progress, "gap fingerprints")
+    results = dg.with_matched_noise(results, diag.fingerprint_setups(), noise_sd)
     analysis = dg.analyse(diag, results, meas_list, surface is not None, hold_list)
-    results.update(run_all(store, dg.verification_setups(diag, analysis), jobs, threads, progress,
-                           "gap verification"))
+    verify = dg.verification_setups(diag, analysis)
+    results.update(dg.with_matched_noise(run_all(store, verify, jobs, threads, progress, "gap verification"),
+                                         verify, noise_sd))
     shrink = dg.shrink(diag, analysis, results)
     by_name = {e.name: e for e in diag.effects}
     first = analysis["effects"][0]
@@ -102,6 +104,7 @@ def run_gap(measured, test, card, out_dir, holdout=None, holdout_test=None, surf
         "holdout_files": [os.path.basename(p) for p in holdout or []],
         "surface": os.path.basename(surface) if surface else None,
         "warnings": warnings, "assumptions": analysis["notes"],
+        "sensor_noise_N": noise_sd,
         "features": feats,
         "effects": [{k: v for k, v in e.items() if k != "prediction"} | {"prediction": e["prediction"]}
                     for e in analysis["effects"]],

@@ -11,31 +11,58 @@ card still meets them (effects that change the hopper only).
 """
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
+import pandas as pd
 
 from calib.gap import model
 from calib.gap.effects import select
 from calib.gap.effects.base import RunSetup
-from calib.gap.features import ALL_FEATURES, BY_NAME, FORCE_FEATURES, force_features, surface_features
+from calib.gap.features import (ALL_FEATURES, BY_NAME, FORCE_FEATURES, add_noise, force_features, resample,
+                                sensor_noise, surface_features)
 from calib.gap.measured import GapInputError, load_measured, phase_bounds, read_surface
 from calib.gap.runs import run_all
 from dem.trials.replay import anchor_config_for
 
 
-def measured_features(paths, test, surface=None) -> tuple[list[dict], list, list[str]]:
-    """Features of each measured repeat (+ the surface's, added to each), frames, warnings."""
+def measured_features(paths, test, surface=None) -> tuple[list[dict], list, list[str], float]:
+    """Features of each measured repeat on 200 Hz interval means (+ the surface's, added to
+    each), the frames, warnings, and the sensor noise (N, :func:`features.sensor_noise`)."""
     cfg = anchor_config_for(test)
     frames, warnings = load_measured(paths, cfg)
     bounds = phase_bounds(cfg)
-    feats = [force_features(f, bounds) for f in frames]
+    feats = [force_features(pd.DataFrame(resample(f)), bounds) for f in frames]
+    noise = sensor_noise(frames, bounds, cfg)
     if surface is not None:
         hm, x, y = read_surface(surface, test)
         s = surface_features(hm, x, y, test)
         for d in feats:
             d.update(s)
-    return feats, frames, warnings
+    return feats, frames, warnings, noise
+
+
+def with_matched_noise(results: dict, setups: list, noise_sd: float) -> dict:
+    """``results`` with the force features of ``setups``' runs computed again from their 200 Hz
+    series with white noise of ``noise_sd`` (N) added (seeded by the run's key), so simulated
+    peaks carry the same noise as measured ones; surface features are kept."""
+    if noise_sd <= 0:
+        return results
+    from dem.io.test_spec import test_spec_from_dict
+    out = dict(results)
+    bounds_of = {}
+    for s in setups:
+        k = s.key()
+        if k not in results:
+            continue
+        tk = json.dumps(s.test, sort_keys=True)
+        if tk not in bounds_of:
+            bounds_of[tk] = phase_bounds(anchor_config_for(test_spec_from_dict(s.test)))
+        rng = np.random.default_rng(int(k[:12], 16))
+        f = force_features(pd.DataFrame(add_noise(results[k]["series"], noise_sd, rng)), bounds_of[tk])
+        out[k] = {**results[k], "features": {**results[k]["features"], **f}}
+    return out
 
 
 def _used_features(measured: dict, base: dict, surface: bool) -> list[str]:
@@ -137,9 +164,12 @@ def analyse(diag: Diagnosis, results: dict, measured_list: list[dict], surface: 
         raise GapInputError("no feature could be computed from both the measured and the simulated runs")
     sigma, sd_used, notes = model.sigmas({f: measured[f] for f in feats}, sd_meas, len(measured_list),
                                          sd_sim, diag.fp_seeds, base)
+    corr = model.pooled_correlation(groups, feats)
+    if corr is None:
+        notes.append("too few simulated runs for the features' noise correlation: chi2 treats them as independent")
     responses = diag.responses(results)
-    ranked = model.rank(responses, measured, base, sigma, feats)
-    pair = model.best_pair(responses, ranked, measured, base, sigma, feats)
+    ranked = model.rank(responses, measured, base, sigma, feats, corr)
+    pair = model.best_pair(responses, ranked, measured, base, sigma, feats, corr=corr)
     # uncertainty of every feature the runs give (measured or not), for separating measurements
     sigma_any = dict(sigma)
     for n in names:
@@ -160,7 +190,7 @@ def analyse(diag: Diagnosis, results: dict, measured_list: list[dict], surface: 
                 "magnitude": f["magnitude"], "magnitude_unit": f["unit"], "explains": f["explains"],
                 "prediction": f["prediction"]} for f in ranked["fits"]]
     return {"measured": measured, "sd_used": sd_used, "sigma": sigma, "base": base, "sd_sim": sd_sim,
-            "sd_sim_rel": rel, "sd_sim_dof": dof,
+            "sd_sim_rel": rel, "sd_sim_dof": dof, "correlation": None if corr is None else corr.tolist(),
             "features_used": feats, "notes": notes, "ranked": ranked, "pair": pair,
             "effects": effects, "indistinguishable": indist,
             "holdout_measured": model.stats(holdout_list, names) if holdout_list else None,

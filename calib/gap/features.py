@@ -5,6 +5,9 @@ soil's force on the tool, signs as ``dem anchor``'s ``forces.csv``: holding > 0 
 perpendicular > 0 pushes the tool up) and the phase end times (s) of the test's motion. Peaks are
 taken after a running mean over ``SMOOTH_S`` (10 ms), so that they do not depend on the sampling
 rate of a load cell or of the simulation's records; means, slopes and work use the raw samples.
+The gap diagnosis computes every feature on 200 Hz interval means (:func:`resample`), and adds
+to the simulated histories the measurement's own noise (:func:`sensor_noise`, the scatter of the
+force while the tool is in the air), so that noise lifts measured and simulated peaks alike.
 
 Features (name, phase, unit):
 
@@ -60,6 +63,53 @@ SURFACE_FEATURES = (
 )
 ALL_FEATURES = FORCE_FEATURES + SURFACE_FEATURES
 BY_NAME = {f.name: f for f in ALL_FEATURES}
+
+
+SERIES_HZ = 200.0
+
+
+def resample(frame, hz: float = SERIES_HZ) -> dict:
+    """Interval means of ``t_s, x_m, z_m, holding_N, perpendicular_N`` over 1/hz bins (a dict of
+    lists): measured and simulated histories are compared at the same rate."""
+    t = np.asarray(frame["t_s"], float)
+    bins = np.floor(t * hz).astype(int)
+    _, start = np.unique(bins, return_index=True)
+    counts = np.diff(np.append(start, len(t)))
+    out = {}
+    for c in ("t_s", "x_m", "z_m", "holding_N", "perpendicular_N"):
+        v = np.asarray(frame[c], float)
+        out[c] = [round(float(x), 7) for x in np.add.reduceat(v, start) / counts]
+    return out
+
+
+def in_air(t: np.ndarray, bounds, cfg) -> np.ndarray:
+    """Samples where the tool is out of the soil: before the tip reaches the surface (the
+    clearance stroke) and after the retraction (the hold)."""
+    return (t < 0.8 * cfg.clearance_m / cfg.insert_speed_m_s) | (t > bounds[2] + 1e-9)
+
+
+def sensor_noise(frames: list, bounds, cfg) -> float:
+    """Standard deviation (N) of the force samples (200 Hz) while the tool is in the air, pooled
+    over the repeats and both force components: the measurement's own noise."""
+    vals = []
+    for f in frames:
+        r = resample(f)
+        t = np.asarray(r["t_s"])
+        sel = in_air(t, bounds, cfg)
+        for c in ("holding_N", "perpendicular_N"):
+            v = np.asarray(r[c])[sel]
+            vals.append(v - v.mean() if v.size else v)
+    v = np.concatenate(vals) if vals else np.zeros(0)
+    return float(np.sqrt(np.mean(v * v))) if v.size >= 4 else 0.0
+
+
+def add_noise(series: dict, sd: float, rng: np.random.Generator) -> dict:
+    """A copy of a 200 Hz series with white noise of ``sd`` (N) on both forces."""
+    out = dict(series)
+    for c in ("holding_N", "perpendicular_N"):
+        v = np.asarray(series[c], float)
+        out[c] = (v + rng.normal(0.0, sd, v.size)).tolist() if sd > 0 else list(v)
+    return out
 
 
 def phase_of(t: np.ndarray, bounds) -> np.ndarray:

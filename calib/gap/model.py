@@ -16,8 +16,9 @@ baseline run on the same bed seed (common random numbers: the difference carries
 seed's chaos than the runs themselves). Between design points the response is interpolated
 linearly in m (or in log m for a "log" effect); no fit goes beyond the design points.
 
-Ranking: each effect's magnitude is fitted by minimising chi2(m) = sum_f ((measured_f - base_f -
-delta_f(m)) / sigma_f)^2 on a fine grid; effects are ranked by chi2 at their best magnitude;
+Ranking: each effect's magnitude is fitted by minimising chi2(m) = z' C^-1 z on a fine grid,
+z_f = (measured_f - base_f - delta_f(m)) / sigma_f and C the correlation of the features'
+seed-to-seed scatter (:func:`pooled_correlation`; the identity when there are too few runs); effects are ranked by chi2 at their best magnitude;
 ``score`` = 1 - chi2(best) / chi2(baseline), the share of the squared gap the effect explains.
 Two effects are indistinguishable when their chi2 differ by less than ``DISTINCT_CHI2`` (4, about
 two standard deviations) after scaling by the leading effect's reduced chi2 (when above 1: a
@@ -127,8 +128,39 @@ class Response:
         return np.linspace(self.lo, self.hi, GRID)
 
 
-def chi2(residual: dict, sigma: dict, feats: list[str]) -> float:
-    return float(sum((residual[f] / sigma[f]) ** 2 for f in feats))
+SHRINK = 0.2   #: weight of the identity in the shrunk correlation matrix
+
+
+def pooled_correlation(groups: list[list[dict]], feats: list[str]) -> np.ndarray | None:
+    """Correlation between features of the seed-to-seed scatter (relative deviations from each
+    group's mean, pooled over groups), shrunk towards the identity by ``SHRINK``; None with
+    too few runs. The scatter of a bed is largely common-mode (a stronger bed raises every
+    force), and a chi2 that ignores it counts one bed's strength several times."""
+    rows = []
+    for g in groups:
+        x = np.array([[d.get(f, np.nan) for f in feats] for d in g], float)
+        if len(g) < 2 or not np.isfinite(x).all():
+            continue
+        m = x.mean(axis=0)
+        rows.append((x - m) / np.where(np.abs(m) > 0, np.abs(m), 1.0))
+    if not rows:
+        return None
+    r = np.vstack(rows)
+    if r.shape[0] < len(feats) + 2:
+        return None
+    c = np.corrcoef(r.T)
+    if not np.isfinite(c).all():
+        return None
+    return (1 - SHRINK) * c + SHRINK * np.eye(len(feats))
+
+
+def chi2(residual: dict, sigma: dict, feats: list[str], corr: np.ndarray | None = None) -> float:
+    """sum of squared z (``corr`` None) or the Mahalanobis form z' C^-1 z with C the features'
+    noise correlation."""
+    z = np.array([residual[f] / sigma[f] for f in feats], float)
+    if corr is None:
+        return float(z @ z)
+    return float(z @ np.linalg.solve(corr, z))
 
 
 def predict(base: dict, responses: list, magnitudes: list, feats: list[str]) -> dict:
@@ -136,12 +168,13 @@ def predict(base: dict, responses: list, magnitudes: list, feats: list[str]) -> 
     return {f: base[f] + sum(r.delta(m, f) for r, m in zip(responses, magnitudes)) for f in feats}
 
 
-def fit_effect(resp: Response, measured: dict, base: dict, sigma: dict, feats: list[str]) -> dict:
+def fit_effect(resp: Response, measured: dict, base: dict, sigma: dict, feats: list[str],
+               corr=None) -> dict:
     """The magnitude of one effect that minimises chi2, and what it explains."""
     best = None
     for m in resp.candidates():
         pred = predict(base, [resp], [m], feats)
-        c = chi2({f: measured[f] - pred[f] for f in feats}, sigma, feats)
+        c = chi2({f: measured[f] - pred[f] for f in feats}, sigma, feats, corr)
         if math.isfinite(c) and (best is None or c < best[1]):
             best = (float(m), c, pred)
     if best is None:
@@ -152,12 +185,12 @@ def fit_effect(resp: Response, measured: dict, base: dict, sigma: dict, feats: l
     return {"magnitude": m, "chi2": c, "prediction": pred, "explains": explains}
 
 
-def rank(responses: list, measured: dict, base: dict, sigma: dict, feats: list[str]) -> dict:
+def rank(responses: list, measured: dict, base: dict, sigma: dict, feats: list[str], corr=None) -> dict:
     """Fit every effect, rank them, find the indistinguishable ones and the best pair."""
-    chi0 = chi2({f: measured[f] - base[f] for f in feats}, sigma, feats)
+    chi0 = chi2({f: measured[f] - base[f] for f in feats}, sigma, feats, corr)
     fits = []
     for r in responses:
-        fit = fit_effect(r, measured, base, sigma, feats)
+        fit = fit_effect(r, measured, base, sigma, feats, corr)
         fit.update(name=r.effect.name, unit=r.effect.unit,
                    score=1.0 - fit["chi2"] / chi0 if chi0 > 0 else 0.0)
         fits.append(fit)
@@ -173,7 +206,7 @@ def rank(responses: list, measured: dict, base: dict, sigma: dict, feats: list[s
 
 
 def best_pair(responses: list, ranked: dict, measured: dict, base: dict, sigma: dict,
-              feats: list[str], top: int = 3) -> dict | None:
+              feats: list[str], top: int = 3, corr=None) -> dict | None:
     """The pair among the ``top`` first-ranked effects whose summed fingerprints (assumed
     additive) fit best, with its magnitudes; None with fewer than two effects."""
     by_name = {r.effect.name: r for r in responses}
@@ -184,7 +217,7 @@ def best_pair(responses: list, ranked: dict, measured: dict, base: dict, sigma: 
         for ma in ra.candidates()[::4] if not ra.effect.discrete else ra.candidates():
             for mb in rb.candidates()[::4] if not rb.effect.discrete else rb.candidates():
                 pred = predict(base, [ra, rb], [ma, mb], feats)
-                c = chi2({f: measured[f] - pred[f] for f in feats}, sigma, feats)
+                c = chi2({f: measured[f] - pred[f] for f in feats}, sigma, feats, corr)
                 if math.isfinite(c) and (best is None or c < best["chi2"]):
                     best = {"effects": [a, b], "magnitudes": [float(ma), float(mb)], "chi2": c,
                             "prediction": pred}

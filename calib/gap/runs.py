@@ -3,7 +3,7 @@
 A run = a bed (``dem fill`` of the set-up's test spec and card, with ``fill_contact`` while
 settling; cached as ``<beds>/<bed key>.npz``) and an anchor run on it (``dem anchor``'s
 ``run_anchor``, no plots, no checkpoints). Its result (JSON) holds the features, the surface
-features, a 200 Hz copy of the force history for the report, the particle count, the bed's solid
+features, a 200 Hz copy of the force history (interval means, the samples the diagnosis compares) for the report, the particle count, the bed's solid
 fraction and the wall time.
 
 Results go to the study storage (:class:`RunStore`, an optuna study ``gap-runs`` in the same
@@ -21,29 +21,14 @@ import time
 import numpy as np
 
 from calib.gap.effects.base import RunSetup
-from calib.gap.features import force_features, surface_features
+from calib.gap.features import force_features, resample, surface_features
 from calib.gap.measured import phase_bounds
 
-SERIES_HZ = 200.0
 STUDY = "gap-runs"
 
 
 def _quiet(msg: str) -> None:
     pass
-
-
-def _downsample(frame, hz: float = SERIES_HZ) -> dict:
-    """Interval means of the history's columns at ``hz`` (for plots and the stored result)."""
-    t = frame["t_s"].to_numpy(float)
-    bins = np.floor(t * hz).astype(int)
-    out = {}
-    _, start = np.unique(bins, return_index=True)
-    for c in ("t_s", "x_m", "z_m", "holding_N", "perpendicular_N"):
-        v = frame[c].to_numpy(float)
-        sums = np.add.reduceat(v, start)
-        counts = np.diff(np.append(start, len(v)))
-        out[c] = [round(float(s), 7) for s in sums / counts]
-    return out
 
 
 def execute(setup: RunSetup, beds_dir: str, threads: int | None = 1) -> dict:
@@ -78,7 +63,7 @@ def execute(setup: RunSetup, beds_dir: str, threads: int | None = 1) -> dict:
     feats.update(surface_features(after, x, y, test))
     volume = float(np.sum(4.0 / 3.0 * math.pi * bed.rad ** 3))
     solid = volume / (bed.length * bed.width * summary["surface_z_m"])
-    return {"key": setup.key(), "features": feats, "series": _downsample(frame),
+    return {"key": setup.key(), "features": feats, "series": resample(frame),
             "particles": int(summary["particles"]), "surface_z_m": summary["surface_z_m"],
             "solid_fraction": solid, "dt_s": summary["dt_s"], "steps": summary["steps"],
             "fill_wall_s": float(fill.get("wall_s_layers", 0.0)), "run_wall_s": summary["run_wall_s"],

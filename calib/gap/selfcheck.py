@@ -30,7 +30,7 @@ import pandas as pd
 from calib.gap import diagnose as dg
 from calib.gap.command import _clean, open_store
 from calib.gap.effects.base import RunSetup
-from calib.gap.features import force_features
+from calib.gap.features import force_features, sensor_noise
 from calib.gap.measured import phase_bounds
 from calib.gap.runs import run_all
 from dem.util.files import write_json
@@ -55,7 +55,8 @@ def draw_case(effects, card: dict, rng: np.random.Generator) -> tuple:
 
 
 def noisy_frame(series: dict, noise_rel: float, rng: np.random.Generator) -> pd.DataFrame:
-    """A measured-like table from a stored 200 Hz series, with white noise on the forces."""
+    """A measured-like table from a stored 200 Hz series, with white noise of ``noise_rel`` x
+    the run's largest force on both forces (in the air too, where the diagnosis reads it)."""
     f = pd.DataFrame(series)
     scale = noise_rel * float(max(np.abs(f.holding_N).max(), np.abs(f.perpendicular_N).max(), 1e-9))
     for c in ("holding_N", "perpendicular_N"):
@@ -103,18 +104,26 @@ def run_selfcheck(cases: int, seed: int, out_dir: str, test, card, effects, stor
     everything = diag.fingerprint_setups() + [s for reps, h in measured_setups for s in reps + h]
     results = run_all(store, everything, jobs, threads, progress, "selfcheck runs")
     bounds, hbounds = phase_bounds(anchor_config_for(test)), phase_bounds(anchor_config_for(holdout_test))
-    analyses = []
+    analyses, matched = [], []
+    cfg = anchor_config_for(test)
     for i, (reps, hold) in enumerate(measured_setups):
         nrng = np.random.default_rng([seed, i])
-        meas = [force_features(noisy_frame(results[s.key()]["series"], noise_rel, nrng), bounds) for s in reps]
+        frames = [noisy_frame(results[s.key()]["series"], noise_rel, nrng) for s in reps]
+        meas = [force_features(f, bounds) for f in frames]
         hmeas = [force_features(noisy_frame(results[s.key()]["series"], noise_rel, nrng), hbounds) for s in hold]
-        analyses.append(dg.analyse(diag, results, meas, False, hmeas))
+        noise_sd = sensor_noise(frames, bounds, cfg)          # as the diagnosis of real data does
+        case_results = dg.with_matched_noise(results, diag.fingerprint_setups(), noise_sd)
+        analyses.append(dg.analyse(diag, case_results, meas, False, hmeas))
+        matched.append((noise_sd, case_results))
     verify = [s for a in analyses for s in dg.verification_setups(diag, a, pair=False)]
     results.update(run_all(store, verify, jobs, threads, progress, "selfcheck verification"))
     rows = []
-    for (e, m), a in zip(drawn, analyses):
+    for (e, m), a, (noise_sd, case_results) in zip(drawn, analyses, matched):
         first = a["effects"][0]
-        sh = dg.shrink(diag, a, results, pair=False)["first"]
+        mine = dg.verification_setups(diag, a, pair=False)
+        case_results = {**case_results, **dg.with_matched_noise({s.key(): results[s.key()] for s in mine},
+                                                                 mine, noise_sd)}
+        sh = dg.shrink(diag, a, case_results, pair=False)["first"]
         tied = [d["effects"][1] for d in a["indistinguishable"]]
         verdict = ("right" if first["name"] == e.name else "wrong") + \
             (f", flagged indistinguishable from {', '.join(tied)}" if tied else "")

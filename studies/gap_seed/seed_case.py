@@ -7,12 +7,15 @@ about 4 times less insertion force (x 0.25), build up along the drag where the s
 plateaus, and leave a clean trench and a growing mound where the simulation refills the trench.
 This study runs the seed card (``dem/cards/seed_table1.json``) through the seed's motion on a bin
 (``--test``, default the built-in ``quick``: the seed's motion scaled to a 16 x 8 cm section of
-its bin), then every effect of the library at its two design magnitudes, and reports
+its bin), then every effect of the library at one magnitude (``SEED_DESIGN``: the far end of its design,
+on the side the seed suspects), one bed seed each (the quick bed's seed-to-seed scatter is
+19-43 % on the rod-drag forces, ``studies/liggghts_anchor``: read changes below ~30 % as noise),
+and reports
 
 1. per effect and feature, the change against the baseline (%), and whether it is the direction
    the seed's tests need;
 2. the share of the seed's holding gap (+80 %) and insertion gap (-75 %) each effect closes at
-   its design magnitudes;
+   that magnitude;
 3. the diagnosis' ranking on "measured" features made by applying the seed's ratios to this
    engine's baseline (holding features x 1.8, insertion features x 0.25, the rest as simulated):
    this assumes our baseline stands where the seed's PFC simulation stood.
@@ -25,6 +28,7 @@ Runs are cached in the storage (rerunning resumes); ``seed_case.json`` and ``see
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 
 import numpy as np
@@ -37,6 +41,11 @@ from calib.gap.runs import run_all
 from dem.io.card import load_card
 from dem.io.test_spec import load_test_spec
 from dem.util.files import write_json
+
+#: the one magnitude per effect this study runs: the far end of each design, on the side the
+#: seed suspects where it says (finer grains, stiffer contacts than its soft 1e4 N/m)
+SEED_DESIGN = {"rolling_resistance": 0.5, "packing_density": 0.9, "particle_size": 0.8,
+               "stiffness": 2.5, "tool_friction": 0.5, "tip_shape": 1.0, "local_damping": 0.7}
 
 #: the seed's tests against its simulation: feature -> (ratio tests/simulation or None, direction)
 SEED_GAP = {"mean_holding_N": (1.8, +1), "peak_holding_N": (1.8, +1),
@@ -54,7 +63,9 @@ def main(argv=None) -> int:
     p.add_argument("--threads", type=int, default=2)
     a = p.parse_args(argv)
     card, test = load_card(None), load_test_spec(a.test)
-    diag = dg.Diagnosis(card, test, select(None), None, sim_seeds=1, fingerprint_seeds=1)
+    effects = [dataclasses.replace(e, design=(lambda c, e=e: (SEED_DESIGN.get(e.name, e.design(c)[-1]),)))
+               for e in select(None)]
+    diag = dg.Diagnosis(card, test, effects, None, sim_seeds=1, fingerprint_seeds=1)
     store = open_store(a.storage, a.out)
     results = run_all(store, diag.fingerprint_setups(), a.jobs, a.threads, True, "seed case runs")
     base = results[diag.base[0].key()]["features"]

@@ -36,19 +36,13 @@ def main(argv=None) -> int:
     ax[0].set_xlabel("first ranked")
     ax[0].set_ylabel("true effect")
     ax[0].set_title(f"confusion ({100 * d['accuracy']:.0f} % right, {len(cases)} cases)")
-    for c in cases:
-        if c["first_ranked"] == c["true_effect"]:
-            ax[1].plot(c["true_magnitude"], c["recovered_magnitude"], "o", label=c["true_effect"])
-    h, lab = ax[1].get_legend_handles_labels()
-    uniq = dict(zip(lab, h))
-    ax[1].legend(uniq.values(), uniq.keys(), fontsize=7)
-    lim = ax[1].get_xlim()
-    ax[1].plot(lim, lim, "k:", lw=0.8)
-    ax[1].set_xscale("symlog", linthresh=1.0)
-    ax[1].set_yscale("symlog", linthresh=1.0)
-    ax[1].set_xlabel("true magnitude (effect's unit)")
-    ax[1].set_ylabel("recovered magnitude")
-    ax[1].set_title("magnitude (cases ranked right)")
+    right = [c for c in cases if c["first_ranked"] == c["true_effect"]]
+    errs = [c["magnitude_error"] for c in right]
+    ax[1].bar(range(len(right)), errs, color="tab:green")
+    ax[1].set_xticks(range(len(right)), [f"{c['true_effect'][:12]}\n{c['true_magnitude']:.3g} -> "
+                                         f"{c['recovered_magnitude']:.3g}" for c in right], fontsize=7)
+    ax[1].set_ylabel("|recovered - true| / |true - baseline|")
+    ax[1].set_title("magnitude error (cases ranked right; 0 = exact, 1 = no effect)")
     closed = [c["holdout_gap_closed"] if c["holdout_gap_closed"] is not None else np.nan for c in cases]
     colors = ["tab:green" if c["first_ranked"] == c["true_effect"] else "tab:red" for c in cases]
     ax[2].bar(range(len(cases)), np.clip(closed, -1, 1), color=colors)

@@ -121,3 +121,44 @@ def test_library_names_and_effects_change_what_they_say():
         assert LIBRARY[name].apply(base, LIBRARY[name].design(card)[-1]).bed_key() == base.bed_key()
     with pytest.raises(ValueError, match="unknown effect 'grain_shape'"):
         select("tool_friction,grain_shape")
+
+
+def test_hopper_check_says_when_an_effect_breaks_the_calibration(monkeypatch):
+    """With the closed-form hopper stand-in (CALIB_SIMULATOR=analytic: the angle rises 20 deg per
+    unit of rolling friction) a small rolling resistance keeps a 32 +- 2 deg target, a large one
+    breaks it; an effect that leaves the hopper alone and a card without targets are not checked."""
+    import copy
+    from calib.gap.command import _hopper_statement
+    from calib.gap.diagnose import hopper_check
+    from dem.io.card import card_from_dict, load_card
+    monkeypatch.setenv("CALIB_SIMULATOR", "analytic")
+    plain = load_card(None)
+    d = copy.deepcopy(plain.data)
+    d["provenance"]["calibration"] = {"targets": {"repose_deg": 32.0, "repose_tol_deg": 2.0, "opening_m": 0.032},
+                                      "scale": "quick"}
+    card = card_from_dict(d)
+    rolling = LIBRARY["rolling_resistance"]
+    ok = hopper_check(card, rolling, 0.05)
+    bad = hopper_check(card, rolling, 0.5)
+    assert ok["checked"] and ok["meets_targets"] is True
+    assert bad["checked"] and bad["meets_targets"] is False
+    first = {"name": "rolling_resistance", "magnitude": 0.5, "magnitude_unit": "-"}
+    assert "BREAKS the hopper match" in _hopper_statement(first, bad)
+    assert hopper_check(card, LIBRARY["tool_friction"], 0.3)["checked"] is False
+    assert "no hopper targets" in hopper_check(plain, rolling, 0.05)["reason"]
+
+
+def test_measured_surface_maps_are_read_as_npy_and_csv(tmp_path):
+    from calib.gap.measured import GapInputError, read_surface
+    test = load_test_spec("micro")
+    hm = np.full((24, 16), 0.05)
+    np.save(tmp_path / "s.npy", hm)
+    got, x, y = read_surface(str(tmp_path / "s.npy"), test)
+    assert got.shape == (24, 16) and x[0] == pytest.approx(-0.06 + 0.0025) and y[-1] == pytest.approx(0.04 - 0.0025)
+    pts = pd.DataFrame({"x_m": [-0.05, 0.0, 0.05], "y_m": [0.0, 0.01, -0.01], "z_m": [0.05, 0.04, 0.06]})
+    pts.to_csv(tmp_path / "s.csv", index=False)
+    grid, _, _ = read_surface(str(tmp_path / "s.csv"), test)
+    assert np.nanmax(grid) == pytest.approx(0.06) and np.isfinite(grid).sum() == 3
+    np.save(tmp_path / "bad.npy", np.zeros(5))
+    with pytest.raises(GapInputError, match="must be a 2-D height map"):
+        read_surface(str(tmp_path / "bad.npy"), test)

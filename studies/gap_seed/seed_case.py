@@ -86,6 +86,8 @@ def main(argv=None) -> int:
     out = {"test": test.name, "card": card.name, "baseline": base, "effects": rows,
            "ranking_on_seed_ratios": [{k: v for k, v in f.items() if k != "prediction"}
                                       for f in analysis["effects"]],
+           "best_pair_on_seed_ratios": analysis["pair"] and {k: v for k, v in analysis["pair"].items()},
+           "chi2_baseline": analysis["ranked"]["chi2_baseline"],
            "indistinguishable": analysis["indistinguishable"], "notes": analysis["notes"],
            "runs": {"count": len(results), "wall_s": sum(r["wall_s"] for r in results.values())}}
     write_json(os.path.join(a.out, "seed_case.json"), _clean(out))
@@ -94,7 +96,10 @@ def main(argv=None) -> int:
         print(f"{r['effect']:20s} {r['magnitude']:8.3g}  holding {r['change_pct']['mean_holding_N']:+6.0f} %  "
               f"insertion {r['change_pct']['peak_insertion_N']:+6.0f} %  build-up "
               f"{r['change_pct']['holding_buildup_N_per_m']:+6.0f} %")
-    print("ranking on the seed's ratios:", [f["name"] for f in analysis["effects"]])
+    print("ranking on the seed's ratios:", [(f["name"], round(f["score"], 2)) for f in analysis["effects"]])
+    if analysis["pair"]:
+        print("best pair:", analysis["pair"]["effects"], analysis["pair"]["magnitudes"],
+              "chi2", round(analysis["pair"]["chi2"], 2), "of", round(analysis["ranked"]["chi2_baseline"], 2))
     return 0
 
 

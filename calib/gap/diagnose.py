@@ -28,8 +28,8 @@ from dem.trials.replay import anchor_config_for
 
 
 def measured_features(paths, test, surface=None) -> tuple[list[dict], list, list[str], float]:
-    """Features of each measured repeat on 200 Hz interval means (+ the surface's, added to
-    each), the frames, warnings, and the sensor noise (N, :func:`features.sensor_noise`)."""
+    """Features of each measured repeat on 200 Hz interval means (+ the surface map's, with the
+    first repeat), the frames, warnings, and the sensor noise (N, :func:`features.sensor_noise`)."""
     cfg = anchor_config_for(test)
     frames, warnings = load_measured(paths, cfg)
     bounds = phase_bounds(cfg)
@@ -38,8 +38,7 @@ def measured_features(paths, test, surface=None) -> tuple[list[dict], list, list
     if surface is not None:
         hm, x, y = read_surface(surface, test)
         s = surface_features(hm, x, y, test)
-        for d in feats:
-            d.update(s)
+        feats[0].update(s)          # one map: its scatter is assumed, not read from copies
     return feats, frames, warnings, noise
 
 
@@ -162,7 +161,8 @@ def analyse(diag: Diagnosis, results: dict, measured_list: list[dict], surface: 
     feats = _used_features(measured, base, surface)
     if not feats:
         raise GapInputError("no feature could be computed from both the measured and the simulated runs")
-    sigma, sd_used, notes = model.sigmas({f: measured[f] for f in feats}, sd_meas, len(measured_list),
+    n_meas = {f: sum(1 for d in measured_list if math.isfinite(d.get(f, float("nan")))) for f in feats}
+    sigma, sd_used, notes = model.sigmas({f: measured[f] for f in feats}, sd_meas, n_meas,
                                          sd_sim, diag.fp_seeds, base)
     corr = model.pooled_correlation(groups, feats)
     if corr is None:

@@ -84,10 +84,12 @@ def sigmas(measured: dict, sd_meas: dict, n_meas: int, sd_sim: dict, n_pred: int
         from calib.gap.features import BY_NAME
         floor = max(FLOOR_REL * max(abs(m), abs(base.get(f, 0.0)) if base else 0.0),
                     UNIT_FLOOR.get(BY_NAME[f].unit, 0.0) if f in BY_NAME else 0.0)
-        sig[f] = max(math.sqrt(s * s / max(n_meas, 1) + ss * ss / max(n_pred, 1)), floor, 1e-12)
-    if n_meas < 2:
-        notes.append(f"one measured repeat: its scatter is assumed to be {ASSUMED_REL_SD:.0%} of each "
-                     f"feature (z = gap / that)")
+        n = n_meas.get(f, 1) if isinstance(n_meas, dict) else n_meas
+        sig[f] = max(math.sqrt(s * s / max(n, 1) + ss * ss / max(n_pred, 1)), floor, 1e-12)
+    single = [f for f in measured if (n_meas.get(f, 1) if isinstance(n_meas, dict) else n_meas) < 2]
+    if single:
+        notes.append(f"one measured value of {', '.join(single)}: its scatter is assumed to be "
+                     f"{ASSUMED_REL_SD:.0%} of the feature (z = gap / that)")
     if not any(math.isfinite(v) for v in sd_sim.values()):
         notes.append("one simulated seed: the simulation's scatter is taken equal to the measured one")
     return sig, sd_used, notes

@@ -16,3 +16,13 @@ def require_service(reason: str) -> None:
         pytest.fail(f"{reason} (CI is set: .ci/run provides this service, so a skip is a failure)",
                     pytrace=False)
     pytest.skip(reason)
+
+
+def chromium(what: str) -> str:
+    """Path of a Chromium binary; fails under CI, skips elsewhere, when there is none."""
+    import shutil
+    for c in ("chromium", "chromium-browser", "google-chrome"):
+        p = shutil.which(c)
+        if p:
+            return p
+    require_service(f"{what}: chromium is not installed (apt-get install -y chromium; .ci/run does)")

@@ -6,7 +6,6 @@ study machinery in seconds; tests/test_calib_fit_dem.py runs the real DEM."""
 import json
 import os
 import re
-import shutil
 import signal
 import subprocess
 import time
@@ -17,7 +16,7 @@ import numpy as np
 import pytest
 
 from _calib_helpers import VIDEO, calib, one_line_error, popen
-from conftest import require_service
+from conftest import chromium, require_service
 
 TGT = ["--target", "repose_deg=30+-1", "--no-flow-opening", "0.013"]
 
@@ -176,16 +175,8 @@ def test_postgres_two_workers_one_killed(tmp_path):
     assert r.returncode == 0, r.stderr
 
 
-def _chromium():
-    for c in ("chromium", "chromium-browser", "google-chrome"):
-        p = shutil.which(c)
-        if p:
-            return p
-    require_service("report browser test: chromium is not installed (apt-get install -y chromium; .ci/run does)")
-
-
 def test_report_in_headless_browser(tmp_path):
-    browser = _chromium()
+    browser = chromium("report browser test")
     db = tmp_path / "s.db"
     r = calib(["fit", *TGT, "--video", VIDEO, "--storage", str(db), "--study", "s", "--trials", "12",
                "--scale", "quick"], tmp_path, analytic=True, timeout=300)

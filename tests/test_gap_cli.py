@@ -3,13 +3,12 @@ anchor`` with the tool's friction raised by 0.5, diagnosed against the card with
 report is opened in a real (headless) browser."""
 import json
 import re
-import shutil
 import subprocess
 import sys
 
 import pytest
 
-from conftest import require_service
+from conftest import chromium
 from dem.io.card import load_card
 
 TINY = {"schema_version": 1, "name": "tiny",
@@ -94,17 +93,9 @@ def test_a_rerun_resumes_from_the_storage(gap_dir):
     assert again["effects"] == gap["effects"] and again["shrink"] == gap["shrink"]
 
 
-def _chromium():
-    for c in ("chromium", "chromium-browser", "google-chrome"):
-        p = shutil.which(c)
-        if p:
-            return p
-    require_service("gap report browser test: chromium is not installed (apt-get install -y chromium; .ci/run does)")
-
-
 def test_report_opens_in_a_browser(gap_dir):
     tmp, gap, _ = gap_dir
-    browser = _chromium()
+    browser = chromium("gap report browser test")
     page = (tmp / "out" / "index.html").read_text()
     for section in ("Measured and simulated forces", "Residuals", "Ranking", "Fingerprints",
                     "Before and after", "Indistinguishable", "Hopper calibration"):

@@ -1,13 +1,12 @@
 """``calib gap``: the whole diagnosis from files to ``DIR/gap.json`` and ``DIR/index.html``."""
 from __future__ import annotations
 
-import json
 import math
 import os
 import time
 
 from calib.gap import diagnose as dg
-from calib.gap.measured import GapInputError, phase_bounds
+from calib.gap.measured import phase_bounds
 from calib.gap.runs import RunStore, run_all
 from dem.util.files import write_json
 from dem.trials.replay import anchor_config_for
@@ -140,8 +139,3 @@ def _hopper_statement(first, hopper) -> str:
     return (f"{first['name']} at {first['magnitude']:.3g} {first['magnitude_unit']} closes the anchor gap but "
             f"BREAKS the hopper match (angle {hopper.get('angle_deg')}, flowed {hopper.get('flowed')}): it "
             f"is not an explanation unless the card is recalibrated with it")
-
-
-def check_out_dir(out_dir: str) -> None:
-    from dem.util.cli import writable_folder
-    writable_folder(out_dir, "--out")

@@ -23,7 +23,6 @@ from calib.gap.effects.base import RunSetup
 from calib.gap.features import (ALL_FEATURES, BY_NAME, FORCE_FEATURES, add_noise, force_features, resample,
                                 sensor_noise, surface_features)
 from calib.gap.measured import GapInputError, load_measured, phase_bounds, read_surface
-from calib.gap.runs import run_all
 from dem.trials.replay import anchor_config_for
 
 

@@ -31,6 +31,8 @@ import math
 
 import numpy as np
 
+from calib.gap.features import BY_NAME
+
 ASSUMED_REL_SD = 0.15
 #: resolution floors of sigma by unit (a load cell's ~1 mN, a surface scan's 0.1 mm): a feature
 #: that is ~0 in both the data and the simulation must not get a vanishing uncertainty
@@ -81,7 +83,6 @@ def sigmas(measured: dict, sd_meas: dict, n_meas: int, sd_sim: dict, n_pred: int
         ss = sd_sim.get(f, float("nan"))
         if not math.isfinite(ss):
             ss = s
-        from calib.gap.features import BY_NAME
         floor = max(FLOOR_REL * max(abs(m), abs(base.get(f, 0.0)) if base else 0.0),
                     UNIT_FLOOR.get(BY_NAME[f].unit, 0.0) if f in BY_NAME else 0.0)
         n = n_meas.get(f, 1) if isinstance(n_meas, dict) else n_meas

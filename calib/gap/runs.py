@@ -13,7 +13,6 @@ machines pointed at the same ``--storage`` take runs of the published plan and s
 """
 from __future__ import annotations
 
-import json
 import math
 import os
 import time
@@ -35,7 +34,7 @@ def execute(setup: RunSetup, beds_dir: str, threads: int | None = 1) -> dict:
     """Fill (or reuse) the bed and run the anchor test of ``setup``; the result dict."""
     from dem.io.card import card_from_dict
     from dem.io.test_spec import test_spec_from_dict
-    from dem.trials.anchor import force_frame, run_anchor  # noqa: F401 (force_frame: columns)
+    from dem.trials.anchor import run_anchor
     from dem.trials.bed import load_bed
     from dem.trials.fill import run_fill
     from dem.trials.replay import anchor_config_for, fill_spec_for
@@ -110,21 +109,32 @@ class RunStore:
 
     def run(self, setup: RunSetup, threads: int | None = 1) -> dict:
         """The result of ``setup``: from the store, or simulated now and stored."""
-        import optuna
         key = setup.key()
         done = self.results()
         if key in done:
             return done[key]
-        trial = self.study.ask()
-        trial.set_user_attr("run_key", key)
+        trial = self.claim(setup)
         try:
             result = execute(setup, self.beds_dir, threads)
         except BaseException:
-            self.study.tell(trial, state=optuna.trial.TrialState.FAIL)
+            self.fail(trial)
             raise
+        self.store(trial, result)
+        return result
+
+    def claim(self, setup: RunSetup):
+        """A RUNNING trial that marks ``setup`` as taken."""
+        trial = self.study.ask()
+        trial.set_user_attr("run_key", setup.key())
+        return trial
+
+    def store(self, trial, result: dict) -> None:
         trial.set_user_attr("result", result)
         self.study.tell(trial, 0.0)
-        return result
+
+    def fail(self, trial) -> None:
+        import optuna
+        self.study.tell(trial, state=optuna.trial.TrialState.FAIL)
 
 
 def _setup_dict(s: RunSetup) -> dict:
@@ -175,7 +185,6 @@ def _run_parallel(store, todo, jobs, threads, done, bar) -> None:
     same bed at once."""
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
-    import optuna
     first_of_bed, rest = {}, []
     for s in todo:
         if s.bed_key() in first_of_bed:
@@ -185,19 +194,15 @@ def _run_parallel(store, todo, jobs, threads, done, bar) -> None:
     ctx = mp.get_context("spawn")
     with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
         for batch in (list(first_of_bed.values()), rest):
-            claims = []
-            for s in batch:
-                trial = store.study.ask()
-                trial.set_user_attr("run_key", s.key())
-                claims.append((s, trial, pool.submit(_execute_dict, _setup_dict(s), store.beds_dir, threads)))
+            claims = [(s, store.claim(s), pool.submit(_execute_dict, _setup_dict(s), store.beds_dir, threads))
+                      for s in batch]
             for s, trial, fut in claims:
                 try:
                     result = fut.result()
                 except BaseException:
-                    store.study.tell(trial, state=optuna.trial.TrialState.FAIL)
+                    store.fail(trial)
                     raise
-                trial.set_user_attr("result", result)
-                store.study.tell(trial, 0.0)
+                store.store(trial, result)
                 done[s.key()] = result
                 if bar is not None:
                     bar.update(1)
@@ -217,7 +222,3 @@ def work(store: RunStore, threads: int = 1, progress: bool = True, log=None) -> 
         log(f"run {s.key()} ({len(todo)} left)")
         store.run(s, threads)
         n += 1
-
-
-def result_json(result: dict) -> str:
-    return json.dumps(result, sort_keys=True)

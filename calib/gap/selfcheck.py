@@ -30,7 +30,7 @@ import pandas as pd
 from calib.gap import diagnose as dg
 from calib.gap.command import _clean, open_store
 from calib.gap.effects.base import RunSetup
-from calib.gap.features import force_features, sensor_noise
+from calib.gap.features import add_noise, force_features, sensor_noise
 from calib.gap.measured import phase_bounds
 from calib.gap.runs import run_all
 from dem.util.files import write_json
@@ -57,11 +57,8 @@ def draw_case(effects, card: dict, rng: np.random.Generator) -> tuple:
 def noisy_frame(series: dict, noise_rel: float, rng: np.random.Generator) -> pd.DataFrame:
     """A measured-like table from a stored 200 Hz series, with white noise of ``noise_rel`` x
     the run's largest force on both forces (in the air too, where the diagnosis reads it)."""
-    f = pd.DataFrame(series)
-    scale = noise_rel * float(max(np.abs(f.holding_N).max(), np.abs(f.perpendicular_N).max(), 1e-9))
-    for c in ("holding_N", "perpendicular_N"):
-        f[c] = f[c] + rng.normal(0.0, scale, len(f))
-    return f
+    peak = max(np.abs(series["holding_N"]).max(), np.abs(series["perpendicular_N"]).max(), 1e-9)
+    return pd.DataFrame(add_noise(series, noise_rel * float(peak), rng))
 
 
 def _magnitude_error(e, true_m: float, got: float) -> float:

@@ -34,7 +34,6 @@ import os
 import numpy as np
 
 from calib.gap import diagnose as dg
-from calib.gap import model
 from calib.gap.command import _clean, open_store
 from calib.gap.effects import select
 from calib.gap.runs import run_all

@@ -111,6 +111,8 @@ def _add_fit(p):
                         "cohesive (SJKR cohesion, rolling, friction; no bonds), see calib/fit/space.py")
     p.add_argument("--no-reach-check", action="store_true",
                    help="skip the corner trials that check, before the study, that the model reaches the target angle")
+    p.add_argument("--json", action="store_true",
+                   help="print the result (study, counts, best trial) as JSON on stdout; progress goes to stderr")
     p.add_argument("--enqueue", action="append", default=[], metavar="CARD",
                    help="try this card's contact values first (e.g. a previous calibration); repeatable")
 

@@ -56,6 +56,20 @@ def test_fit_resumes_without_repeating(tmp_path):
     assert "other targets" in one_line_error(r)
 
 
+def test_fit_json_result_and_eta(tmp_path):
+    """--json: stdout is the result alone (JSON); the progress lines, with their ETA, go to stderr."""
+    r = calib(["fit", *TGT, "--storage", str(tmp_path / "s.db"), "--study", "s", "--trials", "3", "--scale", "quick",
+               "--json", "--card-out", str(tmp_path / "c.json")], tmp_path, analytic=True)
+    assert r.returncode == 0, r.stderr
+    res = json.loads(r.stdout)
+    assert res["study"] == "s" and res["trials_finished"] == 3 and res["interrupted"] is False
+    assert res["card_out"] == str(tmp_path / "c.json") and os.path.exists(res["card_out"])
+    st = _study(tmp_path / "s.db", "s")
+    assert res["best"]["trial"] == st.best_trial.number and res["best"]["params"] == st.best_trial.params
+    etas = re.findall(r"(\d+)/3 finished; \d+ s elapsed, ETA ~?(\d+) s", r.stderr)
+    assert [int(k) for k, _ in etas] == [1, 2, 3] and etas[-1][1] == "0"
+
+
 def test_interrupted_fit_keeps_finished_trials(tmp_path):
     db = tmp_path / "s.db"
     # a budget the fit cannot finish before the signal, even when a loaded machine slows the polling
@@ -185,9 +199,17 @@ def test_report_in_headless_browser(tmp_path):
     r = calib(["report", "--storage", str(db), "--out", str(out)], tmp_path)
     assert r.returncode == 0, r.stderr
     page = (out / "index.html").read_text()
-    for section in ("Filmed and best simulated", "Targets and achieved", "Optimisation history",
-                    "Parameter importance", "meet the targets", "extra measurement", "Trial counts"):
+    for section in ("Filmed and best simulated", "Targets and achieved", "Filmed and simulated discharge",
+                    "Input card and fitted card", "Optimisation history", "Parameter importance",
+                    "Each parameter against the objective", "meet the targets", "extra measurement",
+                    "All trials", "Trial counts"):
         assert section in page
+    for fig in ("discharge.png", "slices.png"):
+        assert f"src='{fig}'" in page
+    # the trial table has a row per trial; the card table one per searched parameter
+    assert len(re.findall(r"<tr(?: class='warn')?><td>\d+</td><td>complete</td>", page)) == 12
+    cards = page.split("id='cards'")[1].split("</table>")[0]
+    assert cards.count("<tr><td>") == 5 and "friction" in cards
     refs = re.findall(r"(?:src|href)='([^']+)'", page)
     assert refs
     for ref in refs:                                    # no broken links, nothing external

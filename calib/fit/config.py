@@ -72,6 +72,7 @@ class FitConfig(_StudyAccess):
     model: str = "bonded"                 #: search-space preset (calib.fit.space.MODELS)
     no_reach_check: bool = False          #: skip the corner trials before the study (calib.fit.reach)
     enqueue: list = field(default_factory=list)   #: cards whose contact values are tried first
+    json: bool = False                    #: print the result as JSON on stdout (progress on stderr)
 
     def check(self) -> "FitConfig":
         self._check_access()

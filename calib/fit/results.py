@@ -7,7 +7,7 @@ import math
 import os
 import subprocess
 
-__all__ = ["finished_trials", "acceptable_trials", "best_trial", "result_card", "print_summary",
+__all__ = ["finished_trials", "acceptable_trials", "best_trial", "result_card", "print_summary", "fit_summary",
            "measurement_summary", "code_version"]
 
 
@@ -56,7 +56,7 @@ def measurement_summary(m) -> dict:
     d = m.to_dict()
     return {k: d[k] for k in ("repose_angle_deg", "repose_angle_uncertainty_deg", "repose_angle_left_deg",
                               "repose_angle_right_deg", "flowed", "flow_onset_s", "flow_end_s",
-                              "discharge_duration_s", "fps", "frame_count", "source")}
+                              "discharge_duration_s", "discharge_curve", "fps", "frame_count", "source")}
 
 
 def result_card(study, card_in, targets, space, url, video):
@@ -115,20 +115,39 @@ def result_card(study, card_in, targets, space, url, video):
     return card_from_dict(d)
 
 
-def print_summary(study, targets, space, quiet):
-    """A few lines on stdout: trials finished, how many meet the targets, the best one."""
-    if quiet:
+def print_summary(study, targets, space, out):
+    """A few lines on ``out`` (None: nothing): trials finished, how many meet the targets, the best one."""
+    if out is None:
         return
     fin = finished_trials(study)
     acc = acceptable_trials(study)
     best = best_trial(study)
-    print(f"{len(fin)} finished trials, {len(acc)} meet the targets ({targets.describe()})")
+    print(f"{len(fin)} finished trials, {len(acc)} meet the targets ({targets.describe()})", file=out)
     if best is not None:
         a = best.user_attrs
         vals = ", ".join(f"{k}={v:.4g}" for k, v in best.params.items())
         ang, geo = a.get("angle_deg"), a.get("geometric_deg")
         print(f"best trial {best.number}: angle {'-' if ang is None else f'{ang:.2f}'} deg ({a.get('angle_source')}), "
               f"geometric {'-' if geo is None else f'{geo:.2f}'}, flowed {a.get('flowed')}, "
-              f"no-flow opening flowed {a.get('noflow_flowed')}; {vals}")
+              f"no-flow opening flowed {a.get('noflow_flowed')}; {vals}", file=out)
         if len(acc) > 1:
-            print("the calibration is not unique: several parameter sets meet the targets (calib report shows them)")
+            print("the calibration is not unique: several parameter sets meet the targets (calib report shows them)",
+                  file=out)
+
+
+def fit_summary(study, url, card_out, interrupted: bool) -> dict:
+    """``calib fit --json``: the study, its counts and the best trial (angles deg, times s,
+    parameters in the card's units)."""
+    from calib.fit.storage import redact
+
+    best = best_trial(study)
+    a = best.user_attrs if best is not None else {}
+    return {"study": study.study_name, "storage": redact(url), "interrupted": interrupted,
+            "trials_finished": len(finished_trials(study)), "trials_meeting_targets": len(acceptable_trials(study)),
+            "card_out": card_out,
+            "best": None if best is None else {
+                "trial": best.number, "objective": best.value, "params": dict(best.params),
+                "angle_deg": a.get("angle_deg"), "angle_source": a.get("angle_source"),
+                "geometric_deg": a.get("geometric_deg"), "flowed": a.get("flowed"),
+                "no_flow_opening_flowed": a.get("noflow_flowed"), "discharge_s": a.get("discharge_s"),
+                "meets_targets": a.get("meets_targets")}}

@@ -20,7 +20,8 @@ import time
 
 from calib.errors import MeasurementError
 from calib.fit.config import DEFAULT_TIMEOUT_S, DEFAULT_TRIALS, FitConfig, WorkerConfig
-from calib.fit.results import finished_trials, measurement_summary, print_summary, result_card
+from calib.fit.results import (best_trial, finished_trials, fit_summary, measurement_summary, print_summary,
+                               result_card)
 from calib.fit.storage import quiet_optuna
 
 __all__ = ["run_fit", "run_worker", "make_sampler", "default_card_in"]
@@ -70,40 +71,66 @@ def _card_without_contact(card) -> dict:
     return d
 
 
-def _log(quiet: bool, msg: str) -> None:
-    if not quiet:
-        print(msg, flush=True)
+def _stream(cfg):
+    """Where a fit's progress lines go: nowhere (``--quiet``), stderr (``--json``: stdout
+    carries the result alone) or stdout."""
+    return None if cfg.quiet else (sys.stderr if getattr(cfg, "json", False) else sys.stdout)
 
 
-def _progress_printer(quiet: bool, t0: float):
+def _log(out, msg: str) -> None:
+    if out is not None:
+        print(msg, file=out, flush=True)
+
+
+def _eta(durations: list, remaining: int, deadline: float) -> str:
+    """``ETA ~N s`` (or min) for ``remaining`` trials at the mean of ``durations`` (s), no later
+    than the timeout's ``deadline`` (epoch s; the last trial started before it still runs)."""
+    if remaining <= 0:
+        return "ETA 0 s"
+    est = remaining * sum(durations) / len(durations)
+    left = deadline - time.time()
+    capped = est > left > 0
+    est = min(est, max(left, 0.0)) if capped else est
+    txt = f"{est / 60:.1f} min" if est >= 120 else f"{est:.0f} s"
+    return f"ETA ~{txt}" + (" (timeout)" if capped else "")
+
+
+def _progress_printer(out, t0: float, budget: int, deadline: float):
+    """A line per finished trial: its values, elapsed time and the ETA of the rest."""
+    durations = []
+
     def progress(study, trial):
-        if quiet:
+        if out is None:
             return
         a = trial.user_attrs
+        durations.append(float(a.get("wall_s") or 0.0))
+        done = len(finished_trials(study))
         ang = a.get("angle_deg")
         value = trial.value if trial.value is None else round(trial.value, 3)
         noflow_ok = None if "noflow_flowed" not in a else not a["noflow_flowed"]
         print(f"trial {trial.number}: {trial.state.name.lower()} value={value} "
               f"angle={'-' if ang is None else round(ang, 2)} flowed={a.get('flowed')} "
               f"noflow_ok={noflow_ok} meets={a.get('meets_targets')} {a.get('failure') or ''} "
-              f"({a.get('wall_s', 0):.1f} s; {time.time() - t0:.0f} s elapsed)", flush=True)
+              f"({a.get('wall_s', 0):.1f} s; {done}/{budget} finished; {time.time() - t0:.0f} s elapsed, "
+              f"{_eta(durations, budget - done, deadline)})", file=out, flush=True)
     return progress
 
 
-def _optimize(study, objective, budget: int, timeout: float, quiet: bool) -> None:
+def _optimize(study, objective, budget: int, timeout: float, out) -> None:
     import optuna
     from optuna.study import MaxTrialsCallback
 
     done = len(finished_trials(study))
     if done >= budget:
-        _log(quiet, f"study {study.study_name!r} already holds {done} finished trials (budget {budget}): nothing to run")
+        _log(out, f"study {study.study_name!r} already holds {done} finished trials (budget {budget}): nothing to run")
         return
-    _log(quiet, f"study {study.study_name!r}: {done} finished trials, running up to {budget - done} more"
+    _log(out, f"study {study.study_name!r}: {done} finished trials, running up to {budget - done} more"
          + (f" (timeout {timeout:.0f} s)" if timeout else ""))
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     stop = MaxTrialsCallback(budget, states=(optuna.trial.TrialState.COMPLETE,))
     study.optimize(objective, n_trials=budget - done, timeout=timeout, catch=(),
-                   callbacks=[stop, _progress_printer(quiet, time.time())], gc_after_trial=False)
+                   callbacks=[stop, _progress_printer(out, time.time(), budget, time.time() + timeout)],
+                   gc_after_trial=False)
 
 
 def _definition(cfg: FitConfig, targets, space, sim_cfg, card_in, card_path, meas) -> dict:
@@ -160,15 +187,15 @@ def run_fit(cfg: FitConfig) -> int:
         from calib.fit.reach import cache_path_for, check_reach
 
         reach = check_reach(card_in, space, targets, sim_cfg, cfg.model, cache_path_for(url),
-                            log=lambda m: _log(cfg.quiet, m))
+                            log=lambda m: _log(_stream(cfg), m))
     if storage is None:
         storage = open_storage(url, cfg.heartbeat_s, cfg.grace_s)   # only once the input is good
     name = cfg.study or (f"hopper-{targets.fingerprint()}-{cfg.scale}"
                          + ("" if cfg.model == "bonded" else f"-{cfg.model}"))
     definition = _definition(cfg, targets, space, sim_cfg, card_in, card_path, meas)
     study, created = create_or_load(storage, name, definition, make_sampler(cfg.sampler, cfg.seed))
-    _log(cfg.quiet, f"targets: {targets.describe()}")
-    _log(cfg.quiet, f"card in: {card_path or 'seed card (dem/cards/seed_table1.json)'}; scale {cfg.scale}; "
+    _log(_stream(cfg), f"targets: {targets.describe()}")
+    _log(_stream(cfg), f"card in: {card_path or 'seed card (dem/cards/seed_table1.json)'}; scale {cfg.scale}; "
          f"storage {redact(url)}; study {name} ({'new' if created else 'resumed'})")
     _enqueue_cards(study, cfg.enqueue, space)
     study.set_user_attr("budget", cfg.budget())        # what `calib worker` aims at
@@ -180,7 +207,7 @@ def run_fit(cfg: FitConfig) -> int:
     try:
         # the timeout counts from the fit's start: the corner trials run just now are inside it
         spent = reach.get("wall_s", 0.0) if reach and reach.get("run") else 0.0
-        _optimize(study, objective, cfg.budget(), max(cfg.timeout() - spent, 1.0), cfg.quiet)
+        _optimize(study, objective, cfg.budget(), max(cfg.timeout() - spent, 1.0), _stream(cfg))
     except KeyboardInterrupt:
         interrupted = True
         sys.stderr.write(f"calib fit: interrupted; {len(finished_trials(study))} finished trials are kept in "
@@ -189,8 +216,11 @@ def run_fit(cfg: FitConfig) -> int:
         card = result_card(study, card_in, targets, space, url, cfg.video)
         if card is not None:
             card.save(cfg.card_out)
-            _log(cfg.quiet, f"wrote {cfg.card_out}")
-    print_summary(study, targets, space, cfg.quiet)
+            _log(_stream(cfg), f"wrote {cfg.card_out}")
+    print_summary(study, targets, space, _stream(cfg))
+    if cfg.json:
+        print(json.dumps(fit_summary(study, url, cfg.card_out if cfg.card_out and best_trial(study) else None,
+                                     interrupted), indent=2))
     if interrupted:
         return 130
     if not finished_trials(study):
@@ -222,11 +252,11 @@ def run_worker(cfg: WorkerConfig) -> int:
     space = space_from_dict(d["space"])
     budget = cfg.trials or study0.user_attrs.get("budget") or DEFAULT_TRIALS
     timeout = cfg.timeout_s if cfg.timeout_s is not None else DEFAULT_TIMEOUT_S.get(sim_cfg.scale, 2700.0)
-    _log(cfg.quiet, f"worker pid {os.getpid()} joined study {study.study_name} on {redact(url)}")
+    _log(_stream(cfg), f"worker pid {os.getpid()} joined study {study.study_name} on {redact(url)}")
     objective = make_objective(card_from_dict(d["card_in"]), space, TargetSet.from_dict(d["targets"]), sim_cfg,
                                frames_dir(url, study.study_name), fold_constraints=(d["sampler"] == "cmaes"))
     try:
-        _optimize(study, objective, budget, timeout, cfg.quiet)
+        _optimize(study, objective, budget, timeout, _stream(cfg))
     except KeyboardInterrupt:
         sys.stderr.write("calib worker: interrupted; finished trials are kept\n")
         return 130

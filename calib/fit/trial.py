@@ -39,7 +39,7 @@ import numpy as np
 
 from dem.util.cpu import idle_threads
 
-__all__ = ["SimConfig", "simulate", "camera_for", "sim_discharge_duration"]
+__all__ = ["SimConfig", "simulate", "camera_for", "sim_discharge_duration", "sim_discharge_curve"]
 
 
 class SimConfig:
@@ -107,6 +107,23 @@ def sim_discharge_duration(ts, total_kg: float, simulated_s: float, stop_reason:
     return end - t0 if end > t0 else None
 
 
+def sim_discharge_curve(ts, total_kg: float, n: int = 64) -> dict | None:
+    """The discharged mass fraction against time, for the report beside the film's curve:
+    ``{"t_s": [...], "relative": [...]}``, time (s) from the first record with mass out of the
+    hopper (0.2 % of the charge), fraction of the mass that left the hopper by the end (0..1),
+    at most ``n`` samples.  None when nothing left the hopper."""
+    if ts is None or len(ts) < 3:
+        return None
+    out = total_kg - ts["in_hopper_mass_kg"].to_numpy()
+    t = ts["t_s"].to_numpy()
+    if out[-1] <= 0:
+        return None
+    k0 = int(np.argmax(out > 0.002 * total_kg))
+    idx = np.unique(np.linspace(k0, len(t) - 1, min(n, len(t) - k0)).round().astype(int))
+    return {"t_s": [round(float(t[i] - t[k0]), 6) for i in idx],
+            "relative": [round(float(out[i] / out[-1]), 4) for i in idx]}
+
+
 def _vision(img, px_per_m):
     from calib.errors import MeasurementError
     from calib.vision.measure import measure_image
@@ -146,7 +163,8 @@ def _one_seed(card, targets, cfg: SimConfig, seed: int, frame_path: str | None, 
            "lost_particles": int(d["lost_particles"]), "bonds_installed": int(d["bonds_installed"]),
            "bonds_broken": int(d["bonds_broken"]), "cache_hit": bool(d["cache_hit"]),
            "discharge_s": sim_discharge_duration(r.timeseries, d["total_mass_kg"], d["simulated_s"],
-                                                  d["stop_reason"], d["thresholds"]["rest_window_s"]) if d["flowed"] else None}
+                                                  d["stop_reason"], d["thresholds"]["rest_window_s"]) if d["flowed"] else None,
+           "discharge_curve": sim_discharge_curve(r.timeseries, d["total_mass_kg"]) if d["flowed"] else None}
     t1 = time.perf_counter()
     cam = _camera(cfg.camera)
     img = render_simulation(sim, cam, floor_z=0.0)
@@ -226,11 +244,15 @@ def _mean(vals):
 def _combine(out) -> dict:
     seeds = out.pop("seeds")
     n = len(seeds)
+    curve = next((s["discharge_curve"] for s in seeds if s.get("discharge_curve")), None)
+    for s in seeds:  # one curve per trial is kept (the first flowing fill's)
+        s.pop("discharge_curve", None)
     rec = {"n_seeds": n, "flowed": _majority_flowed(seeds),
            "discharged_fraction": _mean([s["discharged_fraction"] for s in seeds]),
            "vision_deg": _mean([s.get("vision_deg") for s in seeds]),
            "geometric_deg": _mean([s.get("geometric_deg") for s in seeds]),
            "discharge_s": _mean([s.get("discharge_s") for s in seeds]),
+           "discharge_curve": curve,
            "mass_flow_rate_kg_s": _mean([s.get("mass_flow_rate_kg_s") for s in seeds]),
            "vision_seed_spread_deg": (float(np.std([s["vision_deg"] for s in seeds if s.get("vision_deg") is not None]))
                                       if sum(s.get("vision_deg") is not None for s in seeds) > 1 else None),
@@ -268,6 +290,7 @@ def _analytic(card, targets, cfg, frame_path):
     rec = {"n_seeds": 1, "flowed": flowed, "discharged_fraction": 1.0 if flowed else 0.0,
            "vision_deg": ang if flowed else None, "geometric_deg": ang - 0.5 if flowed else None,
            "discharge_s": 1.0 if flowed else None, "mass_flow_rate_kg_s": 0.1 if flowed else 0.0,
+           "discharge_curve": {"t_s": [0.0, 0.5, 1.0], "relative": [0.0, 0.5, 1.0]} if flowed else None,
            "vision_seed_spread_deg": None, "vision_error": None if flowed else "no flow: no pile",
            "per_seed": []}
     if flowed and targets.no_flow_opening_m is not None:

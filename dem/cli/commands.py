@@ -115,19 +115,31 @@ def _add_orifice(sub):
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--max-time", type=float, default=4.0, help="simulated discharge time (s)")
+    p.add_argument("--vtk-every", type=float, default=None, metavar="S",
+                   help="ParaView series of the discharge in OUT/vtk every S simulated seconds "
+                        "(particles, walls; series.pvd)")
     p.add_argument("--progress", action="store_true", help="show a progress bar")
     p.add_argument("--out", required=True, help="output folder")
     p.set_defaults(func=_cmd_orifice)
+
+
+def _check_vtk_every(value) -> None:
+    """--vtk-every S: None (no series) or a finite number of seconds > 0."""
+    import math
+    if value is not None and not (value > 0 and math.isfinite(value)):
+        raise ValueError(f"--vtk-every must be > 0 s, got {value}")
 
 
 def _cmd_orifice(args) -> int:
     from dem.trials.orifice import Grains, OrificeConfig, run_orifice
     if not args.max_time > 0:
         raise ValueError(f"--max-time must be > 0 s, got {args.max_time}")
+    _check_vtk_every(args.vtk_every)
     grains = Grains(r_min_m=args.r_min, r_max_m=args.r_max, friction=args.friction)
     res = run_orifice(OrificeConfig(args.diameter, args.shape, args.fill_height, args.box_half,
                                     grains=grains, seed=args.seed, threads=args.threads,
-                                    max_s=args.max_time, out=args.out, progress=args.progress))
+                                    max_s=args.max_time, out=args.out, progress=args.progress,
+                                    vtk_every_s=args.vtk_every))
     print(json.dumps(res, indent=2))
     return 0
 
@@ -141,6 +153,11 @@ def _add_fill(sub):
                         "instead of --scale's (dem/io/test_spec.py)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=None)
+    p.add_argument("--vtk-every", type=float, default=None, metavar="S",
+                   help="ParaView series every S simulated seconds (particles, walls; "
+                        "series.pvd) in the folder OUT without .npz plus _vtk (bed.npz: bed_vtk/), "
+                        "written while the fill is simulated: continued on resume, left as it is "
+                        "when the bed is already complete")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--out", required=True, help="bed file (.npz); OUT.fill.ckpt holds the per-layer checkpoint")
     p.set_defaults(func=_cmd_fill)
@@ -151,6 +168,7 @@ def _cmd_fill(args) -> int:
     from dem.io.card import load_card
     from dem.io.test_spec import check_card_classes, load_test_spec
     from dem.trials.replay import anchor_config_for, fill_spec_for
+    _check_vtk_every(args.vtk_every)
     card = load_card(args.card)
     if args.test is not None:
         test = load_test_spec(args.test)
@@ -163,7 +181,7 @@ def _cmd_fill(args) -> int:
     if not args.out.endswith(".npz"):
         raise ValueError(f"--out must be a .npz file name, got {args.out!r}")
     res = run_fill(args.out, card=card, spec=spec, seed=args.seed, threads=args.threads,
-                   progress=not args.no_progress)
+                   progress=not args.no_progress, vtk_every_s=args.vtk_every)
     print(json.dumps({k: v for k, v in res.items() if k != "layers"}, indent=2))
     return 0
 

@@ -9,6 +9,11 @@ surfaces as triangles, infinite planes as squares spanning the domain; cell data
 ``tool``: the owning tool's index or -1), then rewrites ``series.pvd``. Arrays are raw binary,
 base64-encoded inline (VTK's ``format="binary"``, UInt64 header). Every file is written
 atomically, so an interrupted run leaves a readable series of the frames written so far.
+
+Frames are taken at the run's records (every ``record_every`` steps), at the record nearest to
+each multiple of ``every_s`` after the first frame: with ``every_s`` a multiple of the record
+interval, consecutive frames are ``every_s`` apart within a step or so; a shorter ``every_s``
+gives a frame at every record.
 """
 from __future__ import annotations
 
@@ -21,15 +26,15 @@ from dem.engine import geometry as geo
 from dem.render.walls import box_triangles, cylinder_triangles
 from dem.util.files import write_text
 
-__all__ = ["VtkSeries", "chain", "particle_arrays", "wall_mesh", "write_vtu"]
+__all__ = ["VtkSeries", "chain", "particle_arrays", "series_for", "wall_mesh", "write_vtu"]
 
 
 def chain(*callbacks):
     """One ``Simulation.run`` callback calling each of ``callbacks`` (None ones skipped) in turn;
     it stops the run when any of them asks to."""
     live = [c for c in callbacks if c is not None]
-    if not live:
-        return None
+    if len(live) <= 1:
+        return live[0] if live else None
 
     def call(sim) -> bool:
         stop = False
@@ -131,9 +136,17 @@ def wall_mesh(sim):
     return np.concatenate(tris), np.concatenate(prim), np.concatenate(tool)
 
 
+def series_for(folder: str, every_s: float | None) -> "VtkSeries | None":
+    """The series a trial writes into ``folder`` every ``every_s`` simulated s; None (nothing
+    written, nothing created) when ``every_s`` is None."""
+    return None if every_s is None else VtkSeries(folder, every_s)
+
+
 class VtkSeries:
     """A callback for ``Simulation.run``: writes a frame into ``folder`` every ``every_s`` s
-    (simulated). A run resumed from a checkpoint continues the series it finds in ``folder``."""
+    (simulated). The first call continues the series it finds in ``folder`` with its frames
+    before that call's time (a run resumed from a checkpoint goes on numbering; a fresh run
+    starting at t = 0 starts a new series); :meth:`keep_frames` chooses explicitly."""
 
     def __init__(self, folder: str, every_s: float):
         if not (every_s > 0.0 and np.isfinite(every_s)):
@@ -142,35 +155,63 @@ class VtkSeries:
         self.every_s = float(every_s)
         self.times: list[float] = []
         self._next_due = None
+        self._started = False
         os.makedirs(folder, exist_ok=True)
 
-    def _resume(self, t: float) -> None:
-        """Keep the frames of an interrupted run up to time ``t`` (s) from its ``series.pvd``."""
+    def keep_frames(self, until_s: float, inclusive: bool = True) -> None:
+        """Continue the series in ``folder`` with its frames at times up to ``until_s`` (s;
+        before it when not ``inclusive``); later frames (of an interrupted run) are deleted.
+        ``until_s = -inf`` starts a new series."""
         path = os.path.join(self.folder, "series.pvd")
-        if not os.path.exists(path):
-            return
-        import xml.etree.ElementTree as ET
+        times = []
+        if os.path.exists(path):
+            import xml.etree.ElementTree as ET
 
-        try:
-            sets = ET.parse(path).getroot().find("Collection").findall("DataSet")
-        except (ET.ParseError, AttributeError):
-            return
-        times = sorted({float(d.get("timestep")) for d in sets})
-        self.times = [x for x in times if x <= t + 1e-12]
-        if self.times:
-            self._next_due = self.times[-1] + self.every_s
+            try:
+                sets = ET.parse(path).getroot().find("Collection").findall("DataSet")
+                times = sorted({float(d.get("timestep")) for d in sets})
+            except (ET.ParseError, AttributeError, TypeError, ValueError):
+                times = []
+        if until_s == -np.inf:
+            times = []
+        eps = 1e-9 * (self.every_s + (abs(until_s) if np.isfinite(until_s) else 0.0))
+        self.times = [x for x in times if (x <= until_s + eps if inclusive else x < until_s - eps)]
+        self._next_due = self.times[-1] + self.every_s if self.times else None
+        self._started = True
+        self._prune()
+        if os.path.exists(path):
+            self._write_collection()
+
+    def _prune(self) -> None:
+        """Delete the frame files numbered past the kept frames."""
+        n = len(self.times)
+        for name in os.listdir(self.folder):
+            stem, ext = os.path.splitext(name)
+            kind, _, num = stem.partition("_")
+            if ext == ".vtu" and kind in ("particles", "walls") and num.isdigit() and int(num) >= n:
+                os.unlink(os.path.join(self.folder, name))
 
     def __call__(self, sim) -> bool:
         t = float(sim.time)
-        if self._next_due is None and not self.times:
-            self._resume(t)
-        if self._next_due is None or t >= self._next_due - 1e-9 * self.every_s:
+        if not self._started:
+            self.keep_frames(t, inclusive=False)
+        # the record nearest to each due time: half a record interval early is on time
+        tol = max(0.5 * float(getattr(sim, "dt", 0.0)) * int(getattr(sim, "record_every", 0)),
+                  1e-9 * self.every_s)
+        if self._next_due is None or t >= self._next_due - tol:
             if self._next_due is None:
                 self._next_due = t
-            while self._next_due <= t + 1e-9 * self.every_s:
+            while self._next_due <= t + tol:
                 self._next_due += self.every_s
             self.write(sim)
         return False
+
+    def finish(self, sim) -> None:
+        """The final state as the last frame: a new one, or the last one rewritten when it is
+        at this time already (e.g. the state after a last change such as a rim cut)."""
+        if self.times and abs(self.times[-1] - float(sim.time)) <= 1e-9 * self.every_s:
+            self.times.pop()
+        self.write(sim)
 
     def write(self, sim) -> None:
         """One frame now: the particles, the walls, and the updated collection."""
@@ -189,7 +230,8 @@ class VtkSeries:
         rows = []
         for i, t in enumerate(self.times):
             for part, name in ((0, "particles"), (1, "walls")):
-                rows.append(f'<DataSet timestep="{t:.9g}" group="" part="{part}" file="{name}_{i:05d}.vtu"/>')
+                rows.append(f'<DataSet timestep="{float(t)!r}" group="" part="{part}" '
+                            f'file="{name}_{i:05d}.vtu"/>')
         write_text(os.path.join(self.folder, "series.pvd"),
                    '<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">\n'
                    "<Collection>\n" + "\n".join(rows) + "\n</Collection>\n</VTKFile>\n")

@@ -40,6 +40,15 @@ older format ``dem-bed-1`` (positions only) still load, without a contact state.
 
 Bed files and their contact state: :mod:`dem.trials.bed`.
 
+With ``vtk_every_s`` a ParaView series (:class:`dem.render.vtk_series.VtkSeries`) goes into the
+folder :func:`vtk_folder` (``OUT`` without ``.npz`` plus ``_vtk``): a frame every so many
+simulated seconds while the fill is simulated, the first at t = 0 (layer 0 at its generation
+sites), the last the bed as written (after the rim cut). A fill resumed from its checkpoint
+continues the series: the frames up to the checkpoint's time are kept, later ones (of the
+interrupted layer) are rewritten, so the numbering and the times go on as in an uninterrupted
+fill (a fill first run without ``vtk_every_s`` starts its series at the resume time). A bed that
+is already complete is not simulated again, and its series, if any, is left as it was.
+
 The time step is ``dt_fraction`` x the engine's stability limit sqrt(m_min / k_max) (default 0.25:
 5.2e-6 s with the seed card; the engine's own default is 0.2). Measured: at 0.4-0.5 a settled
 packing with the seed card's linear dashpot (e = 0.3) and local damping 0.7 gains energy (its
@@ -61,8 +70,10 @@ from dem.engine.packing import lattice_positions
 from dem.engine.simulation import Simulation
 from dem.io.card import Card, load_card
 from dem.io.checkpoint import load_checkpoint
+from dem.render.vtk_series import chain, series_for
 from dem.trials.bed import add_bin_walls, contact_state_of, load_bed, save_bed, surface_height
 from dem.trials.common import G, check_choice, set_card_time_step, weight_diameter
+from dem.util.errors import require_positive
 
 
 @dataclass
@@ -160,7 +171,7 @@ def rest_energy(sim: Simulation, spec: FillSpec) -> float:
 
 
 def _fill_layer(sim: Simulation, spec: FillSpec, card: Card, ids: dict, k: int, progress: bool,
-                log) -> dict:
+                log, series=None) -> dict:
     cls, n = spec.layers[k]
     pclass = card.particle_class(cls)
     r_max = pclass.radius.largest
@@ -178,10 +189,12 @@ def _fill_layer(sim: Simulation, spec: FillSpec, card: Card, ids: dict, k: int, 
     sim.prepare()
     sim.record_every = max(1, int(round(spec.check_every_s / sim.dt)))
     steps0 = sim.step
+    if series is not None:
+        series(sim)   # a frame with the new layer when one is due (always at t = 0)
     # 1) free fall (no damping) until the highest particle reaches the current surface
     fall = math.sqrt(2.0 * max(float(x[:, 2].max()) - surf, 0.0) / G)
     sim.local_damping = 0.0
-    sim.run(duration=fall, progress=progress)
+    sim.run(duration=fall, progress=progress, callback=series)
     # 2) settle with local damping until the rest criterion holds
     sim.local_damping = spec.local_damping
     t_start = sim.time
@@ -200,7 +213,7 @@ def _fill_layer(sim: Simulation, spec: FillSpec, card: Card, ids: dict, k: int, 
             state["resets"] += 1
         return False
 
-    sim.run(duration=spec.max_settle_s, progress=progress, callback=stop)
+    sim.run(duration=spec.max_settle_s, progress=progress, callback=chain(series, stop))
     sim.local_damping = 0.0
     info = {"layer": k, "class": cls, "particles_added": int(n), "fall_s": fall,
             "settle_s": sim.time - t_start, "rested": state["rested"],
@@ -222,14 +235,24 @@ def _meta(spec: FillSpec, card: Card, seed: int) -> dict:
     return {"spec": spec.to_json(), "key": card.particle_set_key(), "seed": int(seed)}
 
 
+def vtk_folder(out: str) -> str:
+    """The folder of the fill's ParaView series: ``OUT`` without ``.npz``, plus ``_vtk``."""
+    stem = os.fspath(out)
+    return (stem[:-4] if stem.endswith(".npz") else stem) + "_vtk"
+
+
 def run_fill(out: str, card: Card | None = None, scale: str = "quick", seed: int = 0,
              spec: FillSpec | None = None, threads: int | None = None, progress: bool = True,
-             log=None) -> dict:
-    """Fill the bin layer by layer (resumable); write the bed to ``out``; return the summary."""
+             log=None, vtk_every_s: float | None = None) -> dict:
+    """Fill the bin layer by layer (resumable); write the bed to ``out``; return the summary.
+    With ``vtk_every_s`` (s, simulated) a ParaView series in :func:`vtk_folder` (see the module
+    docstring: continued on resume, not written for a bed already complete)."""
     log = log or (lambda msg: sys.stderr.write(msg + "\n"))
     card = card if card is not None else load_card(None)
     spec = spec if spec is not None else spec_for_scale(scale)
     spec.validate(card)
+    if vtk_every_s is not None:
+        require_positive("vtk_every_s", vtk_every_s, "s")
     meta = _meta(spec, card, seed)
     done = _finished_bed(out, meta, seed, log)
     if done is not None:
@@ -238,8 +261,11 @@ def run_fill(out: str, card: Card | None = None, scale: str = "quick", seed: int
     t_wall0 = time.perf_counter()
     sim, ids, layers_info = _start_or_resume(ckpt, meta, spec, card, seed, threads, log)
     set_card_time_step(sim, card, spec.dt_fraction)  # from the whole card: fixed for the fill
+    series = series_for(vtk_folder(out), vtk_every_s)
+    if series is not None:   # resumed: the frames up to the checkpoint; else a new series
+        series.keep_frames(sim.time if layers_info else -np.inf)
     for k in range(len(layers_info), len(spec.layers)):
-        info = _fill_layer(sim, spec, card, ids, k, progress, log)
+        info = _fill_layer(sim, spec, card, ids, k, progress, log, series)
         layers_info.append(info)
         log(f"layer {k} ({info['class']}, {info['particles_added']}): settled in "
             f"{info['fall_s'] + info['settle_s']:.3f} s simulated, {info['wall_s']:.1f} s wall, "
@@ -247,6 +273,8 @@ def run_fill(out: str, card: Card | None = None, scale: str = "quick", seed: int
         sim.fill_meta = {**meta, "ids": ids, "layers": layers_info}
         sim.save_checkpoint(ckpt)
     summary = _write_bed(out, sim, spec, card, ids, seed, layers_info, t_wall0)
+    if series is not None:
+        series.finish(sim)   # the bed as written, after the rim cut
     if os.path.exists(ckpt):
         os.unlink(ckpt)
     return summary

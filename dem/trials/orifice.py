@@ -22,6 +22,11 @@ where it lies between ``fit_window`` (default 10 % and 30 %) of the container's 
 level stays well above the orifice; the standard error of the slope (``np.polyfit`` covariance)
 is reported. The run stops when ``stop_fraction`` (32 %) has left, at ``max_s``, or, for a
 jammed orifice, when nothing has left during the last 0.2 s (after 0.4 s).
+
+With ``vtk_every_s`` a ParaView series of the discharge (:class:`dem.render.vtk_series.VtkSeries`)
+goes into ``out/vtk``, as the hopper's: a frame at t = 0 (the orifice just opened), one every so
+many simulated seconds (at the 5 ms records) and the final state. The settling of the column is
+not filmed; a new run replaces the series in that folder.
 """
 from __future__ import annotations
 
@@ -36,6 +41,7 @@ import numpy as np
 from dem.engine import geometry as geo
 from dem.engine.materials import Material
 from dem.engine.simulation import Simulation
+from dem.render.vtk_series import chain, series_for
 from dem.trials.common import (check_choice, jittered_lattice, linear_laws, mean_cube,
                                particles_by_id, settled_test)
 from dem.util.errors import require_nonnegative, require_positive, require_range
@@ -111,7 +117,9 @@ class OrificeConfig:
     ``max_s`` discharge time cap (> 0 s); ``fit_window`` (lo, hi) fractions of the container's
     mass between which the rate is fitted (0 <= lo < hi <= 1); ``stop_fraction`` in (0, 1]
     (stop once that fraction has left); ``out`` (folder for discharge.csv and result.json, or
-    None); ``progress``. Invalid values raise ValueError naming the field and its range."""
+    None); ``progress``; ``vtk_every_s`` (a ParaView series of the discharge in ``out/vtk``
+    every so many simulated s; needs ``out``). Invalid values raise ValueError naming the field
+    and its range."""
 
     diameter_m: float
     shape: str = "square"
@@ -126,6 +134,7 @@ class OrificeConfig:
     stop_fraction: float = 0.32
     out: str | None = None
     progress: bool = False
+    vtk_every_s: float | None = None
 
     def __post_init__(self):
         D = float(self.diameter_m)
@@ -145,6 +154,10 @@ class OrificeConfig:
             raise ValueError(f"fit_window must be (lo, hi) with 0 <= lo < hi <= 1, got {self.fit_window!r}")
         require_range("stop_fraction", self.stop_fraction, 0.0, 1.0, True, False)
         require_nonnegative("seed", self.seed)
+        if self.vtk_every_s is not None:
+            require_positive("vtk_every_s", self.vtk_every_s, "s")
+            if self.out is None:
+                raise ValueError("vtk_every_s needs an output folder (out)")
 
     @property
     def box_half(self) -> float:
@@ -257,6 +270,10 @@ def _discharge(sim, plate, cfg: OrificeConfig, total: float):
     sim.reset_clock()
     sim.record_every = max(1, int(round(RECORD_S / sim.dt)))
     sim.set_walls_active(plate, False)
+    series = series_for(os.path.join(cfg.out, "vtk"), cfg.vtk_every_s) if cfg.out else None
+    if series is not None:
+        series.keep_frames(-np.inf)   # a new series
+        series(sim)
     rows = []
     state = {"reason": "max_time"}
     k = int(round(JAM_WINDOW_S / RECORD_S))
@@ -271,7 +288,9 @@ def _discharge(sim, plate, cfg: OrificeConfig, total: float):
             return True
         return False
 
-    sim.run(duration=cfg.max_s, progress=cfg.progress, callback=watch)
+    sim.run(duration=cfg.max_s, progress=cfg.progress, callback=chain(series, watch))
+    if series is not None:
+        series.finish(sim)
     return rows, state["reason"]
 
 

@@ -172,3 +172,19 @@ def test_evenly_lit_rendered_film_keeps_its_grains():
     assert abs(r.repose_angle_deg - truth["repose_angle_deg"]) < 1.5
     assert abs(r.repose_angle_left_deg - r.repose_angle_right_deg) < 8.0
     assert not str(r.shadow_check).startswith("applied")
+
+
+@pytest.mark.parametrize("i", [1, 2, 3, 6])
+def test_thin_tip_is_not_removed_as_shadow(i):
+    """Dark grains under JPEG q60: the codec's blocks erase the texture of the thin tip and the
+    cue scores it as shadow; a cast shadow lies below the apex of the pile that casts it, so
+    the tip is given back (spare_tip) and the pile height in metres stays within 2 % (these four
+    stills read 4.7-6.9 % low without it, 0.95 % at most before the shadow stage existed)."""
+    angles = [20, 25, 30, 35, 40, 45, 50]
+    a, b = angles[i], angles[(i + 3) % len(angles)]
+    img, t = render_still(Scene(angle_left_deg=a, angle_right_deg=b, material="dark", rig=True, seed=100 + i),
+                          Degradations(jpeg_quality=60))
+    r = measure_image(img, perspective=True, object_width_m=t["hopper_rim_width_m"])
+    true_h = t["pile_height_px"] / t["px_per_m"]
+    assert abs(r.pile_height_m / true_h - 1) < 0.02
+    assert abs(r.repose_angle_left_deg - a) < 1.5 and abs(r.repose_angle_right_deg - b) < 1.5

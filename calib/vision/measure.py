@@ -37,7 +37,7 @@ from calib.vision.floor import detect_floor
 from calib.vision.flow import FlowTracker
 from calib.vision.perspective import Rectification, rectify
 from calib.vision.scale import check_scale_args, hopper_rim_width_px, resolve_scale
-from calib.vision.shadow import ShadowCheck, detect_shadow
+from calib.vision.shadow import ShadowCheck, detect_shadow, spare_tip
 from calib.vision.flank_checks import FLANK_SCATTER_DEG, check_flanks, widen_uncertainty
 from calib.vision.segment import contrast, illumination_model, segment_pile, to_gray
 from calib.vision.video_io import as_bgr, iter_frames, open_video, read_image
@@ -118,6 +118,10 @@ def _geometry(gray, background, floor, polarity=None, lo=0.2, hi=0.7, rect=None,
         if shadow.shadow.any():
             kept = (mask, pol, thr)
             mask, pol, thr = segment_pile(d, floor, pol, thresh=thr, exclude=shadow.shadow)
+            spared = spare_tip(shadow.shadow, mask, floor)
+            if spared is not shadow.shadow:
+                shadow.shadow = spared
+                mask, pol, thr = segment_pile(d, floor, pol, thresh=thr, exclude=spared)
     if rect is None:
         if perspective:
             rect = rectify(gray if rect_img is None else rect_img, floor, mask)

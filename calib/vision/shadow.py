@@ -27,7 +27,8 @@ contrast segmented.  Fisher's linear discriminant of the two gives each candidat
 pixel a *grain score* (0 = like the background, 1 = like the core).  Pixels of the
 segmented pile with a score below 0.5, in regions wider than the cue window
 (a morphological opening drops the thin band where the window straddles an edge),
-are the shadow, and are removed from the segmentation.  When the two classes are
+are the shadow, and are removed from the segmentation (:func:`spare_tip` then gives
+back the parts that sit on the remaining pile's tip).  When the two classes are
 not separated by the cues (Mahalanobis distance below ``MIN_SEPARATION``: a grey,
 untextured material, or texture drowned by noise) nothing is removed and the
 status says so; the flank checks (:mod:`calib.vision.flank_checks`) then carry the warning.
@@ -42,9 +43,10 @@ import numpy as np
 
 from calib.vision.floor import FloorLine
 
-__all__ = ["ShadowCheck", "detect_shadow", "cue_window", "MIN_SEPARATION"]
+__all__ = ["ShadowCheck", "detect_shadow", "spare_tip", "cue_window", "MIN_SEPARATION", "TIP_FRAC"]
 
 MIN_SEPARATION = 2.5  # Mahalanobis distance between grain and background cues needed to use them
+TIP_FRAC = 0.2  # a removed part on the remaining pile, wholly in this top fraction of its height, is its tip
 
 
 @dataclass
@@ -175,3 +177,30 @@ def detect_shadow(bgr, bg_bgr, gray, bg_gray, d, mask, pol, thr, floor: FloorLin
     out = zero.copy()
     out[sl] = sh
     return ShadowCheck(out, full, sep, "applied" if sh.any() else "no shadow found", bool(dark and sh.any()))
+
+
+def spare_tip(shadow: np.ndarray, pile: np.ndarray, floor: FloorLine) -> np.ndarray:
+    """``shadow`` (uint8 mask) without the parts that sit on the tip of ``pile`` (the pile
+    segmented with the shadow removed).
+
+    A lamp above the pile throws its shadow downwards and sideways, so the shadow lies
+    below the apex of the pile that casts it.  A removed part that touches the remaining
+    pile and lies wholly in the top :data:`TIP_FRAC` of that pile's height is therefore
+    the tip's own grains (a thin tip whose texture a codec's blocks erased), not shadow.
+    Returns ``shadow`` itself when nothing is given back."""
+    ys, xs = np.nonzero(pile)
+    if ys.size == 0 or not shadow.any():
+        return shadow
+    v_pile = floor.to_floor_frame(xs.astype(np.float64), ys.astype(np.float64))[1]
+    top = float(v_pile.max())
+    n, lab = cv2.connectedComponents(shadow, connectivity=8)
+    near_pile = cv2.dilate(pile.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    out = shadow
+    for i in range(1, n):
+        yy, xx = np.nonzero(lab == i)
+        v = floor.to_floor_frame(xx.astype(np.float64), yy.astype(np.float64))[1]
+        if v.min() >= (1.0 - TIP_FRAC) * top and near_pile[yy, xx].any():
+            if out is shadow:
+                out = shadow.copy()
+            out[yy, xx] = 0
+    return out

@@ -96,8 +96,9 @@ def _add_fit(p):
     p.add_argument("--card-out", metavar="F", help="write the fitted card here")
     _common(p)
     p.add_argument("--study", metavar="NAME", default=None, help="study name (default: derived from the targets)")
-    p.add_argument("--scale", choices=["paper", "quick"], default="paper",
-                   help="paper: the seed's radii; quick: radii x2, for a fit in minutes")
+    p.add_argument("--scale", choices=["paper", "quick"], default=None,
+                   help="paper: the seed's radii; quick: radii x2, for a fit in minutes (default paper, with a "
+                        "note: a later version defaults to quick, as dem fill and dem anchor)")
     p.add_argument("--seed", type=int, default=0, help="seed of the fills and of the sampler")
     p.add_argument("--repeats", type=int, default=3, help="seeds (fills) averaged for promising trials (default 3)")
     p.add_argument("--flow-votes", type=int, default=5, metavar="N",
@@ -137,6 +138,8 @@ def _add_worker(p):
 def _run_fit(a):
     from calib.fit.config import FitConfig
     from calib.fit.study import run_fit
+    from dem.util.cli import scale_given_or
+    a.scale = scale_given_or(a.scale, "paper", "calib fit", note=not a.quiet)
     return run_fit(FitConfig.from_namespace(a))
 
 

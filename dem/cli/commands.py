@@ -56,7 +56,8 @@ def _add_hopper(sub):
                                       "mass-flow rate, pile repose angle")
     p.add_argument("--card", default=None, help="material card JSON (default: seed Table 1)")
     p.add_argument("--opening", type=float, default=0.032, help="square outlet side (m), in (0, 0.08)")
-    p.add_argument("--scale", default="paper", help="paper | quick")
+    p.add_argument("--scale", default=None, help="paper | quick (default paper, with a note: a later version "
+                                                 "defaults to quick, as dem fill and dem anchor)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--dt-fraction", type=float, default=0.5,
@@ -82,10 +83,11 @@ def _cmd_hopper(args) -> int:
     from dem.trials.hopper import HopperConfig, run_hopper_trial
     from dem.trials.hopper_geometry import FLOORS, OUTLET_Z_M, check_opening, check_outlet_z
     from dem.trials.hopper_output import jsonable
+    from dem.util.cli import scale_given_or
     check_opening(args.opening)
     check_choice("--floor", args.floor, FLOORS)
     outlet_z = OUTLET_Z_M if args.outlet_height is None else check_outlet_z(args.outlet_height, "--outlet-height")
-    check_scale(args.scale, "--scale")
+    args.scale = check_scale(scale_given_or(args.scale, "paper", "dem hopper"), "--scale")
     if not (0.0 < args.dt_fraction <= 1.0):
         raise ValueError(f"--dt-fraction must be in (0, 1], got {args.dt_fraction}")
     if not (0.0 <= args.local_damping < 1.0):

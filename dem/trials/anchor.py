@@ -340,10 +340,9 @@ def run_anchor(out_dir: str, bed: Bed | str, card: Card | None = None, tool: Too
         raise ValueError("the bed was filled with another particle set than the card")
     spec = load_tool_spec(tool) if isinstance(tool, str) else tool
     recorder = _video_recorder(os.path.join(out_dir, "anchor.mp4"), bed) if video else None
-    series = None
-    if vtk_every_s is not None:
-        from dem.render.vtk_series import VtkSeries
-        series = VtkSeries(os.path.join(out_dir, "vtk"), vtk_every_s)
+    from dem.render.vtk_series import series_for
+
+    series = series_for(os.path.join(out_dir, "vtk"), vtk_every_s)
     t_wall0 = time.perf_counter()
     hm0, xc, yc = height_map(bed.pos, bed.rad, bed.length, bed.width)
     start_x, surface_z, motion, bounds = plan_motion(bed, cfg, hm0)
@@ -362,7 +361,7 @@ def run_anchor(out_dir: str, bed: Bed | str, card: Card | None = None, tool: Too
     from dem.render.vtk_series import chain
     _run_with_checkpoints(sim, total_steps, every, ckpt, chain(recorder, series), progress)
     if series is not None:
-        series.write(sim)
+        series.finish(sim)
     run_s = time.perf_counter() - t_run
     if recorder is not None and hasattr(recorder, "close"):
         recorder.close()

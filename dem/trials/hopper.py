@@ -267,8 +267,8 @@ def _run_discharge(sim, cfg: HopperConfig, geom: HopperGeometry, floor_half: flo
         rec = make_recorder(cfg.out, geom, floor_half)
         rec(sim)
     if cfg.vtk_every_s is not None:
-        from dem.render.vtk_series import VtkSeries
-        series = VtkSeries(os.path.join(cfg.out, "vtk"), cfg.vtk_every_s)
+        from dem.render.vtk_series import series_for
+        series = series_for(os.path.join(cfg.out, "vtk"), cfg.vtk_every_s)
         series(sim)
 
     def callback(s):
@@ -283,7 +283,7 @@ def _run_discharge(sim, cfg: HopperConfig, geom: HopperGeometry, floor_half: flo
         if rec is not None:
             rec.close()
     if series is not None:
-        series.write(sim)
+        series.finish(sim)
     return None if rec is None else rec.camera
 
 

@@ -52,3 +52,22 @@ def writable_folder(path: str, option: str = "--out") -> str:
     except OSError as exc:
         raise ValueError(f"{option} {path!r} is not writable ({exc.strerror})") from None
     return path
+
+
+#: the scale every command will default to (the one that finishes in minutes: dem fill and dem anchor
+#: already do); dem hopper and calib fit still default to paper, with a note when --scale is left out
+SCALE_DEFAULT_TO_COME = "quick"
+
+
+def scale_given_or(value: str | None, default: str, command: str, note: bool = True) -> str:
+    """``--scale`` as given, or ``default`` for a command whose default is not yet
+    :data:`SCALE_DEFAULT_TO_COME`, with a one-line note on stderr saying so (``note``)."""
+    import sys
+
+    if value is not None:
+        return value
+    if note and default != SCALE_DEFAULT_TO_COME:
+        sys.stderr.write(
+            f"{command}: --scale not given: {default} (this command's default; a later version defaults to "
+            f"{SCALE_DEFAULT_TO_COME}, as dem fill and dem anchor do: pass --scale {default} to keep this)\n")
+    return default

@@ -247,3 +247,51 @@ def test_other_samplers(tmp_path, sampler):
                "--scale", "quick", "--sampler", sampler], tmp_path, analytic=True)
     assert r.returncode == 0, r.stderr
     assert "6 finished trials" in r.stdout
+
+
+_FIXED = ["--param", "bond_tensile_N=fixed", "--param", "bond_shear_N=fixed", "--param", "kn_N_per_m=fixed",
+          "--param", "ks_N_per_m=fixed"]
+
+
+def _analytic_friction_for(angle_deg):
+    """The friction at which the analytic stand-in (calib.fit.trial._analytic) gives ``angle_deg``
+    on the seed card (bonds 2e-4 N, kn 1e4 N/m, rolling 0.3)."""
+    import math
+    bond = math.log10(2e-4) + 0.5 * math.log10(2e-4)
+    return (angle_deg - 18.0 - 2.0 * (bond + 6.0) - 20.0 * 0.3) / 14.0
+
+
+def test_analytic_fit_recovers_its_known_friction(tmp_path):
+    """One free parameter with a known answer: the fit finds the friction that gives the target
+    angle (within the angle tolerance's share of it) and the card says it is pinned."""
+    truth = _analytic_friction_for(30.0)
+    r = calib(["fit", "--target", "repose_deg=30+-0.5", "--no-flow-opening", "0.013", *_FIXED,
+               "--param", "friction=0.1:1.2", "--trials", "20", "--scale", "quick", "--no-reach-check", "--json",
+               "--storage", str(tmp_path / "s.db"), "--study", "s", "--card-out", str(tmp_path / "c.json")],
+              tmp_path, analytic=True)
+    assert r.returncode == 0, r.stderr
+    best = json.loads(r.stdout)["best"]
+    assert best["meets_targets"] and abs(best["params"]["friction"] - truth) < 0.5 / 14.0
+    ident = json.loads((tmp_path / "c.json").read_text())["provenance"]["calibration"]["identified"]
+    f = ident["params"]["friction"]
+    assert ident["ok"] and f["pinned"] and f["lo"] < truth < f["hi"]
+
+
+def test_analytic_trade_off_is_reported_as_not_pinned(tmp_path):
+    """Friction and rolling resistance trade against each other in the stand-in (14 and 20 deg
+    per unit): whatever corner the sampler settles in, neither is pinned, and the report says so."""
+    r = calib(["fit", "--target", "repose_deg=30+-0.5", "--no-flow-opening", "0.013", *_FIXED, "--rolling",
+               "--trials", "30", "--scale", "quick", "--no-reach-check", "--storage", str(tmp_path / "s.db"),
+               "--study", "s", "--card-out", str(tmp_path / "c.json")], tmp_path, analytic=True)
+    assert r.returncode == 0, r.stderr
+    cal = json.loads((tmp_path / "c.json").read_text())["provenance"]["calibration"]
+    ident = cal["identified"]
+    assert ident["ok"] and not ident["params"]["friction"]["pinned"]
+    assert not ident["params"]["rolling_friction"]["pinned"]
+    # the friction that makes 30 deg with no rolling resistance is inside the identified range
+    assert ident["params"]["friction"]["hi"] >= 0.97 * _analytic_friction_for(30.0 + 20.0 * 0.3) > 0.7
+    r = calib(["report", "--storage", str(tmp_path / "s.db"), "--out", str(tmp_path / "rep")], tmp_path)
+    assert r.returncode == 0, r.stderr
+    page = (tmp_path / "rep" / "index.html").read_text()
+    sec = page.split("id='identified'")[1].split("</table>")[0]
+    assert sec.count("not pinned") == 2

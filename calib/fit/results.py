@@ -81,9 +81,14 @@ def result_card(study, card_in, targets, space, url, video):
         if vals:
             ranges[p.name] = {"min": min(vals), "max": max(vals),
                               "fraction_of_search_range": round(abs(p.normalised(max(vals)) - p.normalised(min(vals))), 3)}
+    from calib.fit.identify import identified_ranges
+
+    ident = identified_ranges(finished_trials(study), space, targets.repose_deg, targets.repose_tol_deg)
+    loose = ([k for k, r in ident["params"].items() if not r["pinned"]] if ident["ok"] else
+             [k for k, r in ranges.items() if r["fraction_of_search_range"] > 0.3])
     unique_note = ("the calibration is not unique: %d parameter combinations meet every target within "
-                   "tolerance (see acceptable_set); the hopper test does not pin down %s" % (
-                       len(acc), ", ".join(k for k, r in ranges.items() if r["fraction_of_search_range"] > 0.3) or "nothing")) \
+                   "tolerance (see acceptable_set); the hopper test does not pin down %s (see identified)" % (
+                       len(acc), ", ".join(loose) or "nothing")) \
         if len(acc) > 1 else ("only the best trial meets the targets" if acc else
                               "no trial met every target within tolerance: the card holds the closest trial")
     cal = {
@@ -106,6 +111,7 @@ def result_card(study, card_in, targets, space, url, video):
         "unique": len(acc) <= 1,
         "note": unique_note,
         "acceptable_ranges": ranges,
+        "identified": ident,
         "acceptable_set": [{"trial": t.number, **{k: float(v) for k, v in t.params.items()},
                             "angle_deg": t.user_attrs.get("angle_deg")} for t in acc][:200],
     }

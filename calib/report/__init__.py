@@ -4,7 +4,8 @@ Sections: the filmed frame beside the best simulated frame (both with the fitted
 the vision pipeline); targets against achieved values; the filmed against the simulated
 discharge curve; the input card against the fitted card; optimisation history; parameter
 importance; each parameter against the objective (slice plots); the parameter combinations that
-meet the targets (scatter matrix, showing trade-offs); which extra measurement would pin down
+meet the targets (scatter matrix, showing trade-offs); which parameters the targets pin down (a
+response surface over all trials, :mod:`calib.fit.identify`); which extra measurement would pin down
 what the hopper cannot; a table of the trials; trial counts and where the time went.  Every link
 and image is a relative file in ``DIR``.  :mod:`calib.report.figures` draws, :mod:`calib.report.page`
 writes the HTML.
@@ -18,7 +19,8 @@ from calib.errors import MeasurementError
 from calib.report.figures import (discharge_figure, frames_figure, history_figure, importance, importance_figure,
                                   scatter_matrix, slice_figure, time_figure)
 from calib.report.page import (html_cards, html_counts, html_discharge, html_extra, html_frames_and_targets,
-                               html_head, html_search, html_tail, html_trials_table, identification)
+                               html_head, html_identified, html_search, html_tail, html_trials_table,
+                               identification)
 
 __all__ = ["run_report", "write_report"]
 
@@ -65,13 +67,17 @@ def write_report(study, url, out) -> str:
     figs["discharge"] = discharge_figure(d.get("measurement"), best, out)
     params = [Param(**p) for p in space]
     ident = identification(params, acc)
+    from calib.fit.identify import identified_ranges
+
+    surf = identified_ranges(trials, params, targets["repose_deg"], targets["repose_tol_deg"])
     h = []
     html_head(h.append, study, url, d)
     html_frames_and_targets(h.append, figs, best, targets)
     html_discharge(h.append, figs, d.get("measurement"))
     html_cards(h.append, d.get("card_in"), best, space)
     html_search(h.append, figs, trials, acc, ident, how)
-    html_extra(h.append, acc, ident, params)
+    html_identified(h.append, surf, params)
+    html_extra(h.append, acc, ident, params, surf)
     html_trials_table(h.append, all_trials, space)
     html_counts(h.append, figs, all_trials, trials, wall)
     html_tail(h.append)

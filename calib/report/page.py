@@ -87,6 +87,7 @@ def html_head(w, study, url, d) -> None:
     w("<nav><a href='#frames'>frames</a> | <a href='#targets'>targets</a> | <a href='#history'>history</a> | "
       "<a href='#discharge'>discharge</a> | <a href='#cards'>cards</a> | "
       "<a href='#importance'>importance</a> | <a href='#slices'>slices</a> | <a href='#acceptable'>acceptable set</a> | "
+      "<a href='#identified'>identified</a> | "
       "<a href='#extra'>extra measurement</a> | <a href='#trials'>trials</a> | <a href='#counts'>counts and time</a></nav>")
 
 
@@ -134,16 +135,46 @@ def html_search(w, figs, trials, acc, ident, how) -> None:
     w("</table>")
 
 
-def html_extra(w, acc, ident, params) -> None:
+def html_identified(w, surf, params) -> None:
+    """Per parameter, where the targets could be met (:mod:`calib.fit.identify`)."""
+    from calib.fit.identify import PINNED_FRACTION
+
+    w("<h2 id='identified'>Which parameters the targets pin down</h2>")
+    if not surf["ok"]:
+        w(f"<p class='warn'>Not assessed: {html.escape(surf['reason'])}.</p>")
+        return
+    w(f"<p>From a {html.escape(surf['reason'])}: the part of each parameter's search range where some "
+      "combination of the others still meets the angle target within its tolerance (widened by the "
+      f"surface's residual). Pinned: at most {PINNED_FRACTION:.0%} of the range. Unlike the acceptable set "
+      "above, this does not depend on where the sampler went; the flow constraints are not in it.</p>")
+    w("<table><tr><th>parameter</th><th>search range</th><th>identified range</th><th>fraction of range</th>"
+      "<th>angle change over the range (deg)</th><th>verdict</th></tr>")
+    for p in params:
+        r = surf["params"].get(p.name)
+        if r is None:
+            continue
+        rng = "-" if r["lo"] is None else f"{r['lo']:.3g} - {r['hi']:.3g}"
+        verdict = "pinned" if r["pinned"] else "<b class='warn'>not pinned</b>"
+        w(f"<tr><td>{html.escape(p.name)}</td><td>{p.lo:.3g} - {p.hi:.3g}{' (log)' if p.log else ''}</td>"
+          f"<td>{rng}</td><td>{fmt(r['fraction_of_search_range'], 2)}</td><td>{fmt(r['slope_deg'], 3)}</td>"
+          f"<td>{verdict}</td></tr>")
+    w("</table>")
+
+
+def html_extra(w, acc, ident, params, surf=None) -> None:
     w("<h2 id='extra'>Which extra measurement would pin down what the hopper cannot</h2><ul>")
     if not acc:
         w("<li>Nothing met the targets, so nothing is pinned yet: widen the search space or check the "
           "targets before asking for extra measurements.</li></ul>")
         return
-    loose = [p.name for p, v, s in ident if s is not None and s > 0.3] or \
-        ([p.name for p in params] if len(acc) <= 1 else [])
+    if surf is not None and surf["ok"]:
+        loose = [name for name, r in surf["params"].items() if not r["pinned"]]
+    else:
+        loose = [p.name for p, v, s in ident if s is not None and s > 0.3] or \
+            ([p.name for p in params] if len(acc) <= 1 else [])
     for name in loose:
-        w(f"<li><b>{html.escape(name)}</b> (acceptable values span much of its range): "
+        why = "not pinned by the targets" if surf is not None and surf["ok"] else "acceptable values span much of its range"
+        w(f"<li><b>{html.escape(name)}</b> ({why}): "
           f"{html.escape(EXTRA_MEASUREMENT.get(name, 'an independent test sensitive to it'))}</li>")
     if not loose:
         w("<li>Every searched parameter is confined to a narrow part of its range by the hopper test.</li>")

@@ -43,3 +43,41 @@ def test_calib_fit_without_scale_says_paper(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "calib fit: --scale not given: paper" in r.stderr
     assert "scale paper" in r.stdout
+
+
+def _subparsers(module):
+    import argparse
+    if module == "dem":
+        from dem.cli.commands import register_all
+        from dem.cli.main import _EXTRA_COMMANDS, build_parser
+        register_all(_EXTRA_COMMANDS)
+    else:
+        from calib.cli import build_parser
+    p = build_parser()
+    sub = next(a for a in p._actions if isinstance(a, argparse._SubParsersAction))
+    return sub.choices
+
+
+@pytest.mark.parametrize("module", ["dem", "calib"])
+def test_every_flag_has_help(module):
+    for cmd, sp in _subparsers(module).items():
+        missing = [a.option_strings[-1] for a in sp._actions if a.option_strings and not a.help]
+        assert not missing, f"{module} {cmd}: flags without help: {missing}"
+
+
+def test_dem_commands_share_json_progress_and_film_spellings():
+    cmds = _subparsers("dem")
+    for cmd, sp in cmds.items():
+        opts = {o for a in sp._actions for o in a.option_strings}
+        assert "--json" in opts, cmd
+    for cmd in ("hopper", "orifice", "fill", "anchor"):          # the long-running ones
+        sp = cmds[cmd]
+        base = ["--out", "x"] + (["--diameter", "0.03"] if cmd == "orifice" else [])
+        assert sp.parse_args([*base, "--no-progress"]).progress is False
+        assert sp.parse_args([*base, "--progress"]).progress is True
+    for cmd in ("hopper", "anchor"):                              # --video kept as the former spelling
+        sp = cmds[cmd]
+        assert sp.parse_args(["--out", "x", "--film"]).video and sp.parse_args(["--out", "x", "--video"]).video
+    # defaults unchanged: bars on for fill and anchor, off for hopper and orifice
+    assert cmds["fill"].parse_args(["--out", "x"]).progress and cmds["anchor"].parse_args(["--out", "x"]).progress
+    assert not cmds["hopper"].parse_args(["--out", "x"]).progress

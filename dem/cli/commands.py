@@ -1,21 +1,43 @@
-"""Registry of the optional ``dem`` sub-commands (each lives in its own module)."""
+"""Registry of the optional ``dem`` sub-commands (each lives in its own module).
+
+Conventions shared by the sub-commands: ``--seed`` and ``--threads`` (:func:`_seed_threads`),
+``--progress`` / ``--no-progress`` (:func:`_progress`), ``--json`` accepted by every command.
+"""
 from __future__ import annotations
 
+import argparse
 import json
+
+
+def _seed_threads(p, seed: int = 0, threads: bool = True) -> None:
+    p.add_argument("--seed", type=int, default=seed, help="seed of the particle placement (same seed, same result)")
+    if threads:
+        p.add_argument("--threads", type=int, default=None,
+                       help="engine threads (default: all cores; the result is the same for any count)")
+
+
+def _progress(p, default: bool) -> None:
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=default,
+                   help="a progress bar on stderr")
+
+
+def _json_always(p) -> None:
+    p.add_argument("--json", action="store_true",
+                   help="print the result as JSON (this command's only output; accepted so that scripts can "
+                        "pass it to every command)")
 
 
 def _add_bench(sub):
     p = sub.add_parser("bench", help="throughput benchmarks")
     p.add_argument("case", choices=["bed"], help="bed: the settled bed of shared/reference/liggghts/in.bed")
-    p.add_argument("--particles", type=int, default=20000)
-    p.add_argument("--steps", type=int, default=10000)
-    p.add_argument("--settle-steps", type=int, default=30000)
-    p.add_argument("--threads", type=int, default=None)
-    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--particles", type=int, default=20000, help="particles in the bed")
+    p.add_argument("--steps", type=int, default=10000, help="timed steps")
+    p.add_argument("--settle-steps", type=int, default=30000, help="untimed steps that settle the bed first")
+    _seed_threads(p, seed=1)
     p.add_argument("--rolling-model", choices=["constant", "spring"], default="constant",
                    help="particle-particle rolling resistance: constant = LIGGGHTS cdt as in in.bed "
                         "(default, like for like); spring = our default model (epsd2 type)")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help="print JSON (default: a table)")
     p.set_defaults(func=_cmd_bench)
 
 
@@ -37,9 +59,10 @@ def _cmd_bench(args) -> int:
 
 def _add_pile(sub):
     p = sub.add_parser("pile", help="demonstration: pour spheres onto a floor and let them settle")
-    p.add_argument("--particles", type=int, default=1500)
+    p.add_argument("--particles", type=int, default=1500, help="spheres poured")
     p.add_argument("--duration", type=float, default=0.6, help="simulated time (s)")
-    p.add_argument("--seed", type=int, default=0)
+    _seed_threads(p, threads=False)
+    _json_always(p)
     p.add_argument("--out", required=True, help="output folder")
     p.set_defaults(func=_cmd_pile)
 
@@ -58,8 +81,7 @@ def _add_hopper(sub):
     p.add_argument("--opening", type=float, default=0.032, help="square outlet side (m), in (0, 0.08)")
     p.add_argument("--scale", default=None, help="paper | quick (default paper, with a note: a later version "
                                                  "defaults to quick, as dem fill and dem anchor)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=None)
+    _seed_threads(p)
     p.add_argument("--dt-fraction", type=float, default=0.5,
                    help="time step as a fraction of the stability limit, in (0, 1]")
     p.add_argument("--local-damping", type=float, default=0.0, help="in [0, 1) (PFC-style)")
@@ -69,10 +91,12 @@ def _add_hopper(sub):
     p.add_argument("--outlet-height", type=float, default=None,
                    help="outlet height above the floor (m), in (0, 1]; default the seed's 0.16")
     p.add_argument("--no-cache", action="store_true", help="always refill the hopper")
-    p.add_argument("--video", action="store_true", help="side-view film OUT/hopper.mp4")
+    p.add_argument("--film", "--video", dest="video", action="store_true",
+                   help="write the side-view film OUT/hopper.mp4 (--video: the former spelling)")
     p.add_argument("--vtk-every", type=float, default=None, metavar="S",
                    help="ParaView series in OUT/vtk every S simulated seconds (particles, walls; series.pvd)")
-    p.add_argument("--progress", action="store_true", help="show a progress bar")
+    _progress(p, False)
+    _json_always(p)
     p.add_argument("--out", required=True, help="output folder")
     p.set_defaults(func=_cmd_hopper)
 
@@ -113,14 +137,14 @@ def _add_orifice(sub):
                    help="container half side (m); default max(1.3 D, 5 r_max)")
     p.add_argument("--r-min", type=float, default=0.0045, help="smallest radius (m)")
     p.add_argument("--r-max", type=float, default=0.0055, help="largest radius (m)")
-    p.add_argument("--friction", type=float, default=0.5)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=None)
+    p.add_argument("--friction", type=float, default=0.5, help="particle and wall friction coefficient")
+    _seed_threads(p)
     p.add_argument("--max-time", type=float, default=4.0, help="simulated discharge time (s)")
     p.add_argument("--vtk-every", type=float, default=None, metavar="S",
                    help="ParaView series of the discharge in OUT/vtk every S simulated seconds "
                         "(particles, walls; series.pvd)")
-    p.add_argument("--progress", action="store_true", help="show a progress bar")
+    _progress(p, False)
+    _json_always(p)
     p.add_argument("--out", required=True, help="output folder")
     p.set_defaults(func=_cmd_orifice)
 
@@ -153,14 +177,14 @@ def _add_fill(sub):
     p.add_argument("--test", default=None, metavar="TEST",
                    help="test spec JSON or built-in name (paper, quick, micro): its bin and layers "
                         "instead of --scale's (dem/io/test_spec.py)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=None)
+    _seed_threads(p)
     p.add_argument("--vtk-every", type=float, default=None, metavar="S",
                    help="ParaView series every S simulated seconds (particles, walls; "
                         "series.pvd) in the folder OUT without .npz plus _vtk (bed.npz: bed_vtk/), "
                         "written while the fill is simulated: continued on resume, left as it is "
                         "when the bed is already complete")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _progress(p, True)
+    _json_always(p)
     p.add_argument("--out", required=True, help="bed file (.npz); OUT.fill.ckpt holds the per-layer checkpoint")
     p.set_defaults(func=_cmd_fill)
 
@@ -183,7 +207,7 @@ def _cmd_fill(args) -> int:
     if not args.out.endswith(".npz"):
         raise ValueError(f"--out must be a .npz file name, got {args.out!r}")
     res = run_fill(args.out, card=card, spec=spec, seed=args.seed, threads=args.threads,
-                   progress=not args.no_progress, vtk_every_s=args.vtk_every)
+                   progress=args.progress, vtk_every_s=args.vtk_every)
     print(json.dumps({k: v for k, v in res.items() if k != "layers"}, indent=2))
     return 0
 
@@ -211,13 +235,14 @@ def _add_anchor(sub):
     p.add_argument("--checkpoint-every", type=float, default=None,
                    help="simulated seconds between checkpoints OUT/anchor.ckpt (default 0.05; 0 = "
                         "none); rerunning the command resumes")
-    p.add_argument("--threads", type=int, default=None)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--video", action="store_true", help="write OUT/anchor.mp4 (a film cannot be resumed)")
+    _seed_threads(p)
+    p.add_argument("--film", "--video", dest="video", action="store_true",
+                   help="write the film OUT/anchor.mp4 (a film cannot be resumed; --video: the former spelling)")
     p.add_argument("--vtk-every", type=float, default=None, metavar="S",
                    help="ParaView series in OUT/vtk every S simulated seconds (particles, walls and "
                         "tool; series.pvd); continued on resume")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _progress(p, True)
+    _json_always(p)
     p.add_argument("--out", required=True, help="output folder")
     p.set_defaults(func=_cmd_anchor)
 
@@ -263,9 +288,9 @@ def _cmd_anchor(args) -> int:
     if bed is None:
         bed = os.path.join(args.out, "bed.npz")
         run_fill(bed, card=card, spec=fill_spec, seed=args.seed, threads=args.threads,
-                 progress=not args.no_progress)
+                 progress=args.progress)
     res = run_anchor(args.out, bed, card=card, tool=tool, cfg=cfg, threads=args.threads,
-                     video=args.video, vtk_every_s=args.vtk_every, progress=not args.no_progress)
+                     video=args.video, vtk_every_s=args.vtk_every, progress=args.progress)
     print(json.dumps({k: v for k, v in res.items() if k != "config"}, indent=2))
     return 0
 

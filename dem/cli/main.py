@@ -19,8 +19,9 @@ class _Parser(argparse.ArgumentParser):
 
 def _add_impact(sub):
     p = sub.add_parser("impact", help="single sphere-wall or sphere-sphere impact (contact-law check)")
-    p.add_argument("--model", choices=["hertz", "linear"], required=True)
-    p.add_argument("--target", choices=["wall", "sphere"], required=True)
+    p.add_argument("--model", choices=["hertz", "linear"], required=True, help="contact law")
+    p.add_argument("--target", choices=["wall", "sphere"], required=True,
+                   help="a rigid flat wall, or an identical sphere approaching head-on")
     p.add_argument("--radius", type=float, required=True, help="sphere radius (m)")
     p.add_argument("--density", type=float, required=True, help="kg/m3")
     p.add_argument("--youngs", type=float, help="Young's modulus (Pa), hertz")
@@ -32,7 +33,7 @@ def _add_impact(sub):
     p.add_argument("--vn", type=float, required=True, help="relative normal approach speed (m/s)")
     p.add_argument("--vt", type=float, default=0.0, help="tangential speed of the sphere (m/s)")
     p.add_argument("--omega", type=float, default=0.0, help="initial spin about t x n... y axis (rad/s)")
-    p.add_argument("--steps-per-contact", type=int, default=2000)
+    p.add_argument("--steps-per-contact", type=int, default=2000, help="time steps over the contact's duration")
     p.add_argument("--json", action="store_true", help="print JSON (default: a short table)")
     p.set_defaults(func=_cmd_impact)
 

@@ -112,6 +112,10 @@ def _add_fit(p):
                         "cohesive (SJKR cohesion, rolling, friction; no bonds), see calib/fit/space.py")
     p.add_argument("--no-reach-check", action="store_true",
                    help="skip the corner trials that check, before the study, that the model reaches the target angle")
+    p.add_argument("--charge-mass-kg", type=float, default=None, metavar="KG",
+                   help="mass weighed into the hopper (kg): the film's mean discharge rate (charge / "
+                        "duration) becomes a target in place of the duration; refused when it contradicts "
+                        "what the outlet can pass (Beverloo)")
     p.add_argument("--json", action="store_true",
                    help="print the result (study, counts, best trial) as JSON on stdout; progress goes to stderr")
     p.add_argument("--enqueue", action="append", default=[], metavar="CARD",

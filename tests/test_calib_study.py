@@ -295,3 +295,11 @@ def test_analytic_trade_off_is_reported_as_not_pinned(tmp_path):
     page = (tmp_path / "rep" / "index.html").read_text()
     sec = page.split("id='identified'")[1].split("</table>")[0]
     assert sec.count("not pinned") == 2
+
+
+def test_fit_refuses_a_charge_the_film_contradicts(tmp_path):
+    r = calib(["fit", "--video", VIDEO, "--no-flow-opening", "0.013", "--scale", "quick", "--trials", "2",
+               "--charge-mass-kg", "5", "--storage", str(tmp_path / "s.db")], tmp_path, analytic=True)
+    msg = one_line_error(r)
+    assert r.returncode == 2 and "--charge-mass-kg 5 kg" in msg and "Beverloo" in msg
+    assert not (tmp_path / "s.db").exists()

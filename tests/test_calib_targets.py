@@ -1,9 +1,11 @@
 """Targets, search space and scoring (unit tests, no DEM)."""
 import json
 import math
+import os
 
 import pytest
 
+from calib.errors import MeasurementError
 from calib.fit.objective import score
 from calib.fit.space import build_space
 from calib.fit.targets import TargetError, TargetSet, build_targets, parse_target
@@ -67,3 +69,47 @@ def test_score_constraints_and_tolerance():
                 "noflow_flowed": False, "noflow_discharged_fraction": 0.0}, ts)
     assert fb["angle_source"].startswith("geometric") and fb["meets_targets"]
     assert math.isfinite(fb["objective"])
+
+
+# ----------------------------------------------------------------------------- weighed charge
+def _mirror_card():
+    from dem.io.card import load_card
+    return load_card(os.path.join(os.path.dirname(__file__), "..", "studies", "hopper_reach",
+                                  "card_liggghts_mirror.json"))
+
+
+def test_beverloo_band_brackets_the_measured_discharges():
+    """LIGGGHTS 3.8 (0.290 kg/s) and this engine (0.274-0.363 kg/s, studies/hopper_reach) on the
+    issue-20 material through the 3.2 cm outlet lie inside the band the charge check uses."""
+    from calib.fit.charge import beverloo_range_kg_s
+    low, high = beverloo_range_kg_s(_mirror_card(), 0.032)
+    assert low < 0.274 and 0.363 < high < 4 * low
+
+
+def test_charge_turns_the_duration_into_a_mean_rate_target():
+    ts = TargetSet(repose_deg=30.0, discharge_s=0.8, discharge_tol_s=0.2).validate()
+    before = TargetSet(repose_deg=30.0, discharge_s=0.8, discharge_tol_s=0.2).validate().fingerprint()
+    assert "mean_rate_kg_s" not in ts.core()          # studies made before the field keep their name
+    ts.with_charge(0.2, _mirror_card())
+    assert ts.mean_rate_kg_s == pytest.approx(0.25) and ts.mean_rate_tol_kg_s == pytest.approx(0.0625)
+    assert ts.discharge_s is None and ts.source["charge_mass_kg"] == 0.2 and ts.fingerprint() != before
+    assert TargetSet.from_dict(ts.to_dict()).core() == ts.core()
+
+
+@pytest.mark.parametrize("charge, discharge, words", [
+    (5.0, 1.0, "outside"), (1e-4, 1.0, "outside"), (-1.0, 1.0, "must be > 0 kg"), (0.2, None, "needs the discharge")])
+def test_charge_that_contradicts_the_film_is_refused(charge, discharge, words):
+    ts = TargetSet(repose_deg=30.0, discharge_s=discharge).validate()
+    with pytest.raises(MeasurementError) as e:
+        ts.with_charge(charge, _mirror_card())
+    msg = str(e.value)
+    assert "--charge-mass-kg" in msg and words in msg and "\n" not in msg
+
+
+def test_mean_rate_enters_the_score():
+    ts = TargetSet(repose_deg=30.0, mean_rate_kg_s=0.2, mean_rate_tol_kg_s=0.05).validate()
+    base = {"flowed": True, "discharged_fraction": 1.0, "vision_deg": 30.0}
+    hit = score({**base, "mean_rate_kg_s": 0.21}, ts)
+    miss = score({**base, "mean_rate_kg_s": 0.30}, ts)
+    assert hit["meets_targets"] and hit["mean_rate_within"]
+    assert not miss["meets_targets"] and miss["objective"] == pytest.approx(0.5 * 2.0 ** 2)

@@ -73,6 +73,7 @@ class FitConfig(_StudyAccess):
     no_reach_check: bool = False          #: skip the corner trials before the study (calib.fit.reach)
     enqueue: list = field(default_factory=list)   #: cards whose contact values are tried first
     json: bool = False                    #: print the result as JSON on stdout (progress on stderr)
+    charge_mass_kg: float | None = None   #: mass weighed into the hopper (kg): a mean-rate target
 
     def check(self) -> "FitConfig":
         self._check_access()

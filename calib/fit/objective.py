@@ -1,7 +1,7 @@
 """Scoring a trial: one objective value plus constraints (flow / no-flow outcomes).
 
-* objective: ``((angle - target) / tol)^2`` (+ the same for the discharge duration when it is a
-  target, weight 0.5); the angle is the vision angle of the simulated frame (the same pipeline
+* objective: ``((angle - target) / tol)^2`` (+ the same for the discharge duration or the mean
+  discharge rate when it is a target, weight 0.5); the angle is the vision angle of the simulated frame (the same pipeline
   as the video), falling back to the geometric angle (recorded as such) when the vision finds no
   pile.  No angle at all (no pile, no flow, failed run): ``PENALTY``.
 * constraints (optuna convention: <= 0 is satisfied), graded so TPE learns the boundary:
@@ -70,6 +70,15 @@ def score(rec: dict, targets) -> dict:
                 obj += 0.5 * 100.0
                 rec["discharge_within"] = False
             within = within and rec["discharge_within"]
+        if targets.mean_rate_kg_s is not None:
+            if rec.get("mean_rate_kg_s") is not None:
+                zr = (rec["mean_rate_kg_s"] - targets.mean_rate_kg_s) / targets.mean_rate_tol_kg_s
+                obj += 0.5 * zr * zr
+                rec["mean_rate_within"] = abs(zr) <= 1.0
+            else:
+                obj += 0.5 * 100.0
+                rec["mean_rate_within"] = False
+            within = within and rec["mean_rate_within"]
         obj = min(obj, PENALTY)
     rec["angle_within"] = angle is not None and abs(angle - targets.repose_deg) <= targets.repose_tol_deg
     rec["constraints"] = cons

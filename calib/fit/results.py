@@ -102,7 +102,8 @@ def result_card(study, card_in, targets, space, url, video):
         "achieved": {"trial": best.number, "angle_deg": a.get("angle_deg"), "angle_source": a.get("angle_source"),
                      "vision_deg": a.get("vision_deg"), "geometric_deg": a.get("geometric_deg"),
                      "flowed": a.get("flowed"), "no_flow_opening_flowed": a.get("noflow_flowed"),
-                     "discharge_s": a.get("discharge_s"), "n_seeds": a.get("n_seeds"),
+                     "discharge_s": a.get("discharge_s"), "mean_rate_kg_s": a.get("mean_rate_kg_s"),
+                     "n_seeds": a.get("n_seeds"),
                      "meets_targets": a.get("meets_targets"), "objective": best.value},
         "fitted": params,
         "search_space": {p.name: {"lo": p.lo, "hi": p.hi, "log": p.log} for p in space},
@@ -156,4 +157,5 @@ def fit_summary(study, url, card_out, interrupted: bool) -> dict:
                 "angle_deg": a.get("angle_deg"), "angle_source": a.get("angle_source"),
                 "geometric_deg": a.get("geometric_deg"), "flowed": a.get("flowed"),
                 "no_flow_opening_flowed": a.get("noflow_flowed"), "discharge_s": a.get("discharge_s"),
+                "mean_rate_kg_s": a.get("mean_rate_kg_s"),
                 "meets_targets": a.get("meets_targets")}}

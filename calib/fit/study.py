@@ -174,6 +174,8 @@ def run_fit(cfg: FitConfig) -> int:
         card_in = card_in.with_values(**fixed)
     targets, meas = build_targets(cfg.video, cfg.opening, cfg.no_flow_opening, cfg.targets,
                                   cfg.targets_file, cfg.tolerance)
+    if cfg.charge_mass_kg is not None:
+        targets.with_charge(cfg.charge_mass_kg, card_in)
     sim_cfg = SimConfig(scale=cfg.scale, seed=cfg.seed, repeats=cfg.repeats, flow_votes=cfg.flow_votes,
                         camera=camera_for(cfg.video, targets.opening_m))
     # a bad storage is refused before the corner trials; a sqlite file is created only after them

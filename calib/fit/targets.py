@@ -6,7 +6,10 @@ A :class:`TargetSet` holds
   with a tolerance ``repose_tol_deg``;
 * ``opening_m``: the outlet at which the material flowed (a constraint, not a score);
 * ``no_flow_opening_m``: optionally an outlet at which it did *not* flow (a constraint);
-* ``discharge_s``: optionally the discharge duration (s) with ``discharge_tol_s``.
+* ``discharge_s``: optionally the discharge duration (s) with ``discharge_tol_s``;
+* ``mean_rate_kg_s``: optionally the mean discharge rate (kg/s, the weighed charge over the
+  film's duration, :mod:`calib.fit.charge`) with ``mean_rate_tol_kg_s``; it replaces the
+  duration as a target (a trial's charge differs from the user's).
 
 Each tolerance is ``hypot(base, measurement uncertainty)``: the video measurement's own
 uncertainty widens the band a simulated trial has to hit.
@@ -41,6 +44,7 @@ class TargetError(MeasurementError):
 
 _KNOWN = {"repose_deg": "repose_tol_deg", "discharge_s": "discharge_tol_s",
           "opening_m": None, "no_flow_opening_m": None}
+_LATER = ("mean_rate_kg_s", "mean_rate_tol_kg_s")  #: fields added after the first studies
 
 
 @dataclass
@@ -51,6 +55,8 @@ class TargetSet:
     no_flow_opening_m: float | None = None
     discharge_s: float | None = None
     discharge_tol_s: float | None = None
+    mean_rate_kg_s: float | None = None
+    mean_rate_tol_kg_s: float | None = None
     source: dict = field(default_factory=dict)   # provenance of each value (not fingerprinted)
 
     def validate(self) -> "TargetSet":
@@ -83,9 +89,13 @@ class TargetSet:
 
     # -------------------------------------------------------------- serialisation
     def core(self) -> dict:
-        """The values that define the study (fingerprinted; rounded so JSON round trips match)."""
+        """The values that define the study (fingerprinted; rounded so JSON round trips match).
+        The rate target is left out when unset, so that studies made before it keep their name."""
         d = asdict(self)
         d.pop("source")
+        for k in _LATER:
+            if d[k] is None:
+                d.pop(k)
         return {k: (None if v is None else round(float(v), 9)) for k, v in d.items()}
 
     def to_dict(self) -> dict:
@@ -96,7 +106,7 @@ class TargetSet:
     @classmethod
     def from_dict(cls, d: dict) -> "TargetSet":
         kw = {k: d[k] for k in ("repose_deg", "repose_tol_deg", "opening_m", "no_flow_opening_m",
-                                "discharge_s", "discharge_tol_s") if k in d}
+                                "discharge_s", "discharge_tol_s", *_LATER) if k in d}
         return cls(**kw, source=dict(d.get("source") or {}))
 
     def fingerprint(self) -> str:
@@ -108,7 +118,22 @@ class TargetSet:
             s += f"; no flow at {self.no_flow_opening_m * 100:g} cm"
         if self.discharge_s is not None:
             s += f"; discharge {self.discharge_s:.3f} +- {self.discharge_tol_s:.3f} s"
+        if self.mean_rate_kg_s is not None:
+            s += f"; mean rate {self.mean_rate_kg_s:.4g} +- {self.mean_rate_tol_kg_s:.2g} kg/s"
         return s
+
+    def with_charge(self, charge_kg: float, card) -> "TargetSet":
+        """The mean-rate target from the weighed charge (kg) in place of the duration
+        (:func:`calib.fit.charge.check_charge` refuses a charge that contradicts the film)."""
+        from calib.fit.charge import check_charge
+
+        rate = check_charge(charge_kg, self.discharge_s, card, self.opening_m)
+        rel = self.discharge_tol_s / self.discharge_s
+        self.source.update(mean_rate_kg_s=f"charge {charge_kg:g} kg / discharge {self.discharge_s:.4g} s",
+                           charge_mass_kg=charge_kg, film_discharge_s=self.discharge_s)
+        self.mean_rate_kg_s, self.mean_rate_tol_kg_s = round(rate, 9), round(rel * rate, 9)
+        self.discharge_s = self.discharge_tol_s = None
+        return self
 
 
 _NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"

@@ -165,6 +165,7 @@ def _one_seed(card, targets, cfg: SimConfig, seed: int, frame_path: str | None, 
            "discharge_s": sim_discharge_duration(r.timeseries, d["total_mass_kg"], d["simulated_s"],
                                                   d["stop_reason"], d["thresholds"]["rest_window_s"]) if d["flowed"] else None,
            "discharge_curve": sim_discharge_curve(r.timeseries, d["total_mass_kg"]) if d["flowed"] else None}
+    rec["mean_rate_kg_s"] = d["total_mass_kg"] / rec["discharge_s"] if rec["discharge_s"] else None
     t1 = time.perf_counter()
     cam = _camera(cfg.camera)
     img = render_simulation(sim, cam, floor_z=0.0)
@@ -252,6 +253,7 @@ def _combine(out) -> dict:
            "vision_deg": _mean([s.get("vision_deg") for s in seeds]),
            "geometric_deg": _mean([s.get("geometric_deg") for s in seeds]),
            "discharge_s": _mean([s.get("discharge_s") for s in seeds]),
+           "mean_rate_kg_s": _mean([s.get("mean_rate_kg_s") for s in seeds]),
            "discharge_curve": curve,
            "mass_flow_rate_kg_s": _mean([s.get("mass_flow_rate_kg_s") for s in seeds]),
            "vision_seed_spread_deg": (float(np.std([s["vision_deg"] for s in seeds if s.get("vision_deg") is not None]))
@@ -291,6 +293,7 @@ def _analytic(card, targets, cfg, frame_path):
            "vision_deg": ang if flowed else None, "geometric_deg": ang - 0.5 if flowed else None,
            "discharge_s": 1.0 if flowed else None, "mass_flow_rate_kg_s": 0.1 if flowed else 0.0,
            "discharge_curve": {"t_s": [0.0, 0.5, 1.0], "relative": [0.0, 0.5, 1.0]} if flowed else None,
+           "mean_rate_kg_s": 0.08 * (1.0 + c["friction"]) if flowed else None,
            "vision_seed_spread_deg": None, "vision_error": None if flowed else "no flow: no pile",
            "per_seed": []}
     if flowed and targets.no_flow_opening_m is not None:

@@ -71,6 +71,10 @@ def target_rows(targets, best) -> list:
     if targets.get("discharge_s") is not None:
         rows.append(("discharge duration (s)", f"{targets['discharge_s']:.3f} +- {targets['discharge_tol_s']:.3f}",
                      fmt(ba.get("discharge_s")), fmt(ba.get("discharge_within"))))
+    if targets.get("mean_rate_kg_s") is not None:
+        rows.append(("mean discharge rate (kg/s; charge / duration)",
+                     f"{targets['mean_rate_kg_s']:.4g} +- {targets['mean_rate_tol_kg_s']:.2g}",
+                     fmt(ba.get("mean_rate_kg_s")), fmt(ba.get("mean_rate_within"))))
     return rows
 
 

@@ -51,19 +51,16 @@ def cards():
     return card_in, card_from_dict(td)
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--scale", default="quick", choices=["paper", "quick"])
-    ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "..", "..", "videos"))
-    ap.add_argument("--seed", type=int, default=0)
-    a = ap.parse_args(argv)
-    os.makedirs(a.out, exist_ok=True)
-    card_in, truth = cards()
+def make_film(truth, card_in, scale: str, seed: int, out: str, info: dict) -> dict:
+    """Film ``truth``'s hopper trial (3.2 cm outlet) into ``out/hopper.mp4`` (+ sidecar), run the
+    1.3 cm outlet too, save both cards and ``out/hopper_truth.json`` (``info`` plus the DEM's own
+    outcome); returns the truth record."""
+    os.makedirs(out, exist_ok=True)
     tmp = tempfile.mkdtemp(prefix="demo_video_")
     try:
-        r = run_hopper_trial(truth, HopperConfig(opening_m=0.032, scale=a.scale, seed=a.seed,
+        r = run_hopper_trial(truth, HopperConfig(opening_m=0.032, scale=scale, seed=seed,
                                                  out=tmp, video=True))
-        r13 = run_hopper_trial(truth, HopperConfig(opening_m=0.013, scale=a.scale, seed=a.seed,
+        r13 = run_hopper_trial(truth, HopperConfig(opening_m=0.013, scale=scale, seed=seed,
                                                    max_s=0.45))
         with open(os.path.join(tmp, "hopper.mp4.json")) as fh:
             meta = json.load(fh)
@@ -75,7 +72,7 @@ def main(argv=None):
                 break
             frames.append(cv2.resize(fr, SIZE, interpolation=cv2.INTER_AREA))
         cap.release()
-        dst = os.path.join(a.out, "hopper.mp4")
+        dst = os.path.join(out, "hopper.mp4")
         w = cv2.VideoWriter(dst + ".tmp.mp4", cv2.VideoWriter_fourcc(*"mp4v"), meta["fps"], SIZE)
         seq = [frames[0]] * LEAD + frames + [frames[-1]] * TAIL
         for fr in seq:
@@ -95,23 +92,33 @@ def main(argv=None):
         meta.pop("floor_row_px", None)
         with open(dst + ".json", "w") as fh:
             json.dump(meta, fh, indent=1)
-        card_in.save(os.path.join(a.out, "hopper_card_in.json"))
-        truth.save(os.path.join(a.out, "hopper_true_card.json"))
+        card_in.save(os.path.join(out, "hopper_card_in.json"))
+        truth.save(os.path.join(out, "hopper_true_card.json"))
         d = r.to_dict()
-        info = {"true_values": TRUE_VALUES, "known_values": KNOWN, "scale": a.scale, "seed": a.seed,
-                "opening_m": 0.032, "no_flow_opening_m": 0.013,
-                "dem": {k: d[k] for k in ("flowed", "repose_angle_deg", "repose_angle_left_deg",
-                                          "repose_angle_right_deg", "mass_flow_rate_kg_s",
-                                          "discharged_mass_kg", "total_mass_kg", "simulated_s",
-                                          "particles", "stop_reason")},
-                "dem_no_flow_opening": {"flowed": r13.stop_reason != "no_flow",
-                                        "discharged_fraction": r13.discharged_fraction},
-                "card_in": "hopper_card_in.json", "true_card": "hopper_true_card.json"}
-        with open(os.path.join(a.out, "hopper_truth.json"), "w") as fh:
+        info = dict(info, scale=scale, seed=seed, opening_m=0.032, no_flow_opening_m=0.013,
+                    dem={k: d[k] for k in ("flowed", "repose_angle_deg", "repose_angle_left_deg",
+                                           "repose_angle_right_deg", "mass_flow_rate_kg_s",
+                                           "discharged_mass_kg", "total_mass_kg", "simulated_s",
+                                           "particles", "stop_reason")},
+                    dem_no_flow_opening={"flowed": r13.stop_reason != "no_flow",
+                                         "discharged_fraction": r13.discharged_fraction},
+                    card_in="hopper_card_in.json", true_card="hopper_true_card.json")
+        with open(os.path.join(out, "hopper_truth.json"), "w") as fh:
             json.dump(info, fh, indent=2, default=lambda v: None)
-        print(json.dumps(info, indent=1, default=str))
+        return info
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--scale", default="quick", choices=["paper", "quick"])
+    ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "..", "..", "videos"))
+    ap.add_argument("--seed", type=int, default=0)
+    a = ap.parse_args(argv)
+    card_in, truth = cards()
+    info = make_film(truth, card_in, a.scale, a.seed, a.out, {"true_values": TRUE_VALUES, "known_values": KNOWN})
+    print(json.dumps(info, indent=1, default=str))
 
 
 if __name__ == "__main__":

@@ -116,8 +116,6 @@ def _add_fit(p):
                    help="mass weighed into the hopper (kg): the film's mean discharge rate (charge / "
                         "duration) becomes a target in place of the duration; refused when it contradicts "
                         "what the outlet can pass (Beverloo)")
-    p.add_argument("--json", action="store_true",
-                   help="print the result (study, counts, best trial) as JSON on stdout; progress goes to stderr")
     p.add_argument("--enqueue", action="append", default=[], metavar="CARD",
                    help="try this card's contact values first (e.g. a previous calibration); repeatable")
 
@@ -131,6 +129,8 @@ def _common(p):
     p.add_argument("--heartbeat", type=int, default=30, metavar="S", help="trial heartbeat interval (s)")
     p.add_argument("--grace", type=int, default=None, metavar="S", help="heartbeat grace period (s, default 2x heartbeat)")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.add_argument("--json", action="store_true",
+                   help="print the result (study, counts, best trial) as JSON on stdout; progress goes to stderr")
 
 
 def _add_worker(p):
@@ -157,11 +157,12 @@ def _add_report(p):
     p.add_argument("--storage", metavar="URL", default=None, help="optuna RDB URL (default sqlite:///calibration.db)")
     p.add_argument("--study", metavar="NAME", default=None, help="study (default: the only one)")
     p.add_argument("--out", metavar="DIR", required=True, help="output folder (index.html + PNGs)")
+    p.add_argument("--json", action="store_true", help="print {study, report, trials} as JSON instead of a line")
 
 
 def _run_report(a):
     from calib.report import run_report
-    return run_report(a.storage, a.study, a.out)
+    return run_report(a.storage, a.study, a.out, as_json=a.json)
 
 
 def _add_gap(p):

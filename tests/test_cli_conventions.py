@@ -81,3 +81,24 @@ def test_dem_commands_share_json_progress_and_film_spellings():
     # defaults unchanged: bars on for fill and anchor, off for hopper and orifice
     assert cmds["fill"].parse_args(["--out", "x"]).progress and cmds["anchor"].parse_args(["--out", "x"]).progress
     assert not cmds["hopper"].parse_args(["--out", "x"]).progress
+
+
+def test_calib_commands_that_end_with_a_result_take_json():
+    for cmd, sp in _subparsers("calib").items():
+        opts = {o for a in sp._actions for o in a.option_strings}
+        assert "--json" in opts, cmd
+
+
+def test_worker_and_report_json(tmp_path):
+    import json
+    db = str(tmp_path / "s.db")
+    r = calib(["fit", "--target", "repose_deg=30+-1", "--storage", db, "--study", "s", "--trials", "2",
+               "--scale", "quick", "--no-reach-check", "--quiet"], tmp_path, analytic=True)
+    assert r.returncode == 0, r.stderr
+    r = calib(["worker", "--storage", db, "--trials", "3", "--json"], tmp_path, analytic=True)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["trials_finished"] == 3
+    r = calib(["report", "--storage", db, "--out", str(tmp_path / "rep"), "--json"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    res = json.loads(r.stdout)
+    assert res["study"] == "s" and res["trials"] == 3 and res["report"].endswith("index.html")

@@ -29,6 +29,7 @@ class _StudyAccess:
     heartbeat_s: int = 30             #: trial heartbeat interval
     grace_s: int | None = None        #: heartbeat grace period; None = 2 x heartbeat
     quiet: bool = False
+    json: bool = False                #: print the result as JSON on stdout (progress on stderr)
 
     def _check_access(self) -> None:
         if self.trials is not None and self.trials < 1:
@@ -72,7 +73,6 @@ class FitConfig(_StudyAccess):
     model: str = "bonded"                 #: search-space preset (calib.fit.space.MODELS)
     no_reach_check: bool = False          #: skip the corner trials before the study (calib.fit.reach)
     enqueue: list = field(default_factory=list)   #: cards whose contact values are tried first
-    json: bool = False                    #: print the result as JSON on stdout (progress on stderr)
     charge_mass_kg: float | None = None   #: mass weighed into the hopper (kg): a mean-rate target
 
     def check(self) -> "FitConfig":

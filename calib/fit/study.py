@@ -257,9 +257,12 @@ def run_worker(cfg: WorkerConfig) -> int:
     _log(_stream(cfg), f"worker pid {os.getpid()} joined study {study.study_name} on {redact(url)}")
     objective = make_objective(card_from_dict(d["card_in"]), space, TargetSet.from_dict(d["targets"]), sim_cfg,
                                frames_dir(url, study.study_name), fold_constraints=(d["sampler"] == "cmaes"))
+    interrupted = False
     try:
         _optimize(study, objective, budget, timeout, _stream(cfg))
     except KeyboardInterrupt:
         sys.stderr.write("calib worker: interrupted; finished trials are kept\n")
-        return 130
-    return 0
+        interrupted = True
+    if cfg.json:
+        print(json.dumps(fit_summary(study, url, None, interrupted), indent=2))
+    return 130 if interrupted else 0

@@ -25,9 +25,10 @@ from calib.report.page import (html_cards, html_counts, html_discharge, html_ext
 __all__ = ["run_report", "write_report"]
 
 
-def run_report(storage: str | None, study_name: str | None, out: str) -> int:
+def run_report(storage: str | None, study_name: str | None, out: str, as_json: bool = False) -> int:
     """Write the report of study ``study_name`` (None: the only one) in ``storage`` (an optuna
-    RDB URL; None: sqlite:///calibration.db) into the folder ``out``; returns the exit code."""
+    RDB URL; None: sqlite:///calibration.db) into the folder ``out``; print its path (as JSON
+    with the study and the trial count when ``as_json``); returns the exit code."""
     from calib.fit.storage import load_existing, open_storage, quiet_optuna, resolve_url, sqlite_path
 
     quiet_optuna()
@@ -37,7 +38,11 @@ def run_report(storage: str | None, study_name: str | None, out: str) -> int:
         raise MeasurementError(f"storage file {p!r} does not exist")
     study = load_existing(open_storage(url, heartbeat_s=60), study_name)
     path = write_report(study, url, out)
-    print(f"wrote {path}")
+    if as_json:
+        print(json.dumps({"study": study.study_name, "report": os.path.abspath(path),
+                          "trials": len(study.get_trials(deepcopy=False))}, indent=2))
+    else:
+        print(f"wrote {path}")
     return 0
 
 

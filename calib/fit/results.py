@@ -83,7 +83,7 @@ def result_card(study, card_in, targets, space, url, video):
                               "fraction_of_search_range": round(abs(p.normalised(max(vals)) - p.normalised(min(vals))), 3)}
     from calib.fit.identify import identified_ranges
 
-    ident = identified_ranges(finished_trials(study), space, targets.repose_deg, targets.repose_tol_deg)
+    ident = identified_ranges(finished_trials(study), space, targets)
     loose = ([k for k, r in ident["params"].items() if not r["pinned"]] if ident["ok"] else
              [k for k, r in ranges.items() if r["fraction_of_search_range"] > 0.3])
     unique_note = ("the calibration is not unique: %d parameter combinations meet every target within "

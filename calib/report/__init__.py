@@ -74,7 +74,7 @@ def write_report(study, url, out) -> str:
     ident = identification(params, acc)
     from calib.fit.identify import identified_ranges
 
-    surf = identified_ranges(trials, params, targets["repose_deg"], targets["repose_tol_deg"])
+    surf = identified_ranges(trials, params, targets)
     h = []
     html_head(h.append, study, url, d)
     html_frames_and_targets(h.append, figs, best, targets)

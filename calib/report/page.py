@@ -147,8 +147,8 @@ def html_identified(w, surf, params) -> None:
     if not surf["ok"]:
         w(f"<p class='warn'>Not assessed: {html.escape(surf['reason'])}.</p>")
         return
-    w(f"<p>From a {html.escape(surf['reason'])}: the part of each parameter's search range where some "
-      "combination of the others still meets the angle target within its tolerance (widened by the "
+    w(f"<p>From {html.escape(surf['reason'])}: the part of each parameter's search range where some "
+      "combination of the others still meets every target used within its tolerance (widened by each "
       f"surface's residual). Pinned: at most {PINNED_FRACTION:.0%} of the range. Unlike the acceptable set "
       "above, this does not depend on where the sampler went; the flow constraints are not in it.</p>")
     w("<table><tr><th>parameter</th><th>search range</th><th>identified range</th><th>fraction of range</th>"

@@ -106,7 +106,7 @@ def identified_ranges(trials, space, targets) -> dict:
             out.update(r2=round(fit[2], 4), residual_sd_deg=round(fit[3], 4))
             if fit[2] < MIN_R2:
                 out["reason"] = (f"the angle is not close to linear in the parameters (R^2 {fit[2]:.2f} < {MIN_R2}): "
-                                 "use the acceptable set")
+                                 "more trials or a narrower search space are needed")
                 return out
             angle = fit
         elif fit is None or fit[2] < MIN_R2:

@@ -84,12 +84,15 @@ def result_card(study, card_in, targets, space, url, video):
     from calib.fit.identify import identified_ranges
 
     ident = identified_ranges(finished_trials(study), space, targets)
-    loose = ([k for k, r in ident["params"].items() if not r["pinned"]] if ident["ok"] else
-             [k for k, r in ranges.items() if r["fraction_of_search_range"] > 0.3])
-    unique_note = ("the calibration is not unique: %d parameter combinations meet every target within "
-                   "tolerance (see acceptable_set); the hopper test does not pin down %s (see identified)" % (
-                       len(acc), ", ".join(loose) or "nothing")) \
-        if len(acc) > 1 else ("only the best trial meets the targets" if acc else
+    # a parameter counts as pinned only where the response surfaces show it: the acceptable set
+    # shows where the sampler went, and a converged sampler makes every range look narrow
+    loose = [k for k, r in ident["params"].items() if not r["pinned"]] if ident["ok"] else [p.name for p in space]
+    pinned_note = (f"the hopper test does not pin down {', '.join(loose) or 'nothing'} (see identified)"
+                   if ident["ok"] else f"which parameters the hopper test pins was not assessed ({ident['reason']}): "
+                                       f"take none of {', '.join(loose)} as identified")
+    unique_note = (f"the calibration is not unique: {len(acc)} parameter combinations meet every target within "
+                   f"tolerance (see acceptable_set); {pinned_note}") \
+        if len(acc) > 1 else ("only the best trial meets the targets; " + pinned_note if acc else
                               "no trial met every target within tolerance: the card holds the closest trial")
     cal = {
         "method": "optuna study of DEM hopper trials measured by the calib vision pipeline",

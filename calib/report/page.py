@@ -132,6 +132,9 @@ def html_search(w, figs, trials, acc, ident, how) -> None:
          "against bond strength) along which the hopper test cannot tell the combinations apart.</p>"
          if len(acc) > 1 else "</p>"))
     w(f"<img src='{figs['acceptable']}' alt='scatter matrix of acceptable parameter combinations'>")
+    w("<p>The acceptable ranges below show where the sampler went, not where else the targets could be met "
+      "(a sampler that settled in one corner of a trade-off makes every range look narrow): "
+      "<a href='#identified'>which parameters the targets pin down</a> answers that.</p>")
     w("<table><tr><th>parameter</th><th>search range</th><th>acceptable range</th><th>fraction of range</th></tr>")
     for p, vals, span in ident:
         w(f"<tr><td>{p.name}</td><td>{p.lo:.3g} - {p.hi:.3g}{' (log)' if p.log else ''}</td>"
@@ -173,11 +176,10 @@ def html_extra(w, acc, ident, params, surf=None) -> None:
         return
     if surf is not None and surf["ok"]:
         loose = [name for name, r in surf["params"].items() if not r["pinned"]]
-    else:
-        loose = [p.name for p, v, s in ident if s is not None and s > 0.3] or \
-            ([p.name for p in params] if len(acc) <= 1 else [])
+    else:   # not assessed: the acceptable set's spans show where the sampler went, not what is pinned
+        loose = [p.name for p in params]
     for name in loose:
-        why = "not pinned by the targets" if surf is not None and surf["ok"] else "acceptable values span much of its range"
+        why = "not pinned by the targets" if surf is not None and surf["ok"] else "not shown to be pinned"
         w(f"<li><b>{html.escape(name)}</b> ({why}): "
           f"{html.escape(EXTRA_MEASUREMENT.get(name, 'an independent test sensitive to it'))}</li>")
     if not loose:

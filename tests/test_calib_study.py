@@ -303,3 +303,26 @@ def test_fit_refuses_a_charge_the_film_contradicts(tmp_path):
     msg = one_line_error(r)
     assert r.returncode == 2 and "--charge-mass-kg 5 kg" in msg and "Beverloo" in msg
     assert not (tmp_path / "s.db").exists()
+
+
+def test_fit_refuses_a_film_with_no_visible_pile(tmp_path):
+    """A film in which grains fall but no pile is seen (e.g. the floor out of view): one line
+    naming the missing pile, exit 2, no study left behind."""
+    path = str(tmp_path / "nopile.avi")
+    w = cv2.VideoWriter(path, cv2.VideoWriter_fourcc(*"MJPG"), 30.0, (320, 240))
+    rng = np.random.default_rng(0)
+    base = np.full((240, 320, 3), 200, np.uint8)
+    base[200:] = 120                                            # the floor
+    for k in range(40):
+        fr = base.copy()
+        if 10 <= k < 30:                                        # a stream crossing the frame, gone by the end
+            y = 20 + 8 * (k - 10)
+            fr[y:y + 30, 150:170] = 40
+        fr = np.clip(fr.astype(int) + rng.integers(-2, 3, fr.shape), 0, 255).astype(np.uint8)
+        w.write(fr)
+    w.release()
+    r = calib(["fit", "--video", path, "--scale", "quick", "--trials", "1", "--storage", str(tmp_path / "s.db")],
+              tmp_path, analytic=True)
+    msg = one_line_error(r)
+    assert r.returncode == 2 and "no pile found" in msg, msg
+    assert not (tmp_path / "s.db").exists()

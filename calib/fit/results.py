@@ -116,6 +116,7 @@ def result_card(study, card_in, targets, space, url, video):
         "note": unique_note,
         "acceptable_ranges": ranges,
         "identified": ident,
+        "not_identified": loose,
         "acceptable_set": [{"trial": t.number, **{k: float(v) for k, v in t.params.items()},
                             "angle_deg": t.user_attrs.get("angle_deg")} for t in acc][:200],
     }

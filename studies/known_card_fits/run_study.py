@@ -124,7 +124,27 @@ def _summary_of(name):
             "discharge_error_pct": None if not ach.get("discharge_s") or not tgt.get("discharge_s") else
             round(100 * (ach["discharge_s"] / tgt["discharge_s"] - 1), 1),
             "params": rows, "identified_reason": cal["identified"]["reason"],
-            "trials_finished": cal["trials_finished"], "wall_s": sum(w["wall_s"] for w in walls)}
+            "unpinned": cal["not_identified"],
+            "trials_finished": cal["trials_finished"], "wall_s_first_run": walls[0]["wall_s"],
+            "wall_s_later_runs": round(sum(w["wall_s"] for w in walls[1:]), 1)}
+
+
+def failures(res: dict) -> list:
+    """The issue-20 goals a film's summary (:func:`_summary_of`) misses: achieved angle within
+    1.5 deg of the film's, both flow outcomes right, discharge within 15 %, each parameter within
+    20 % of the truth or not claimed as identified (the fitted card names it as not pinned)."""
+    out = []
+    if res["angle_error_deg"] is None or abs(res["angle_error_deg"]) > 1.5:
+        out.append(f"angle error {res['angle_error_deg']} deg")
+    if not res["achieved"]["flowed"] or res["achieved"]["no_flow_opening_flowed"]:
+        out.append("flow outcomes")
+    if res["discharge_error_pct"] is None or abs(res["discharge_error_pct"]) > 15:
+        out.append(f"discharge error {res['discharge_error_pct']} %")
+    for name, p in res["params"].items():
+        claimed = p["identified"] is not None and p["identified"]["pinned"]
+        if abs(p["fitted_error_pct"] or 0.0) > 20 and (claimed or name not in res["unpinned"]):
+            out.append(f"{name} off by {p['fitted_error_pct']} % and claimed identified")
+    return out
 
 
 def summary():

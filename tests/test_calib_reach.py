@@ -60,7 +60,10 @@ def test_target_outside_reach_is_refused_before_any_study(tmp_path):
 def test_cohesive_model_jams_at_its_high_corner(tmp_path):
     err = one_line_error(_fit(tmp_path, "repose_deg=45+-1", "--model", "cohesive"))
     assert "outside what --model cohesive reaches at --scale quick" in err
-    assert "from 5 trials" in err and "the high corner (friction 1, rolling 0.7, cohesion 1e+05 J/m3) jams" in err
+    # corners, 3 on the diagonal, then one parameter at a time off it: the stand-in's steepest flowing
+    # pile, friction 1 and rolling 0.7 with cohesion under 6e4, is found (36 of its 37 deg)
+    assert "from 10 trials" in err and "the high corner (friction 1, rolling 0.7, cohesion 1e+05 J/m3) jams" in err
+    assert "6.8-36.0 deg" in err and "steepest flowing pile is at friction 1, rolling 0.7, cohesion 5e+04" in err
     assert "the 3.2 cm opening that must flow" in err and "--scale paper" in err and "--model cohesive" not in \
         err.split("; try")[1]
     # nothing flows: the whole cohesion range arches

@@ -14,13 +14,20 @@ flowing only when it empties the hopper (``EMPTIED_FRACTION`` of the mass out, a
 did): a discharge that arches after 10-30 % leaves a small steep pile that is not the filmed
 outcome (the fit's own "flowed" is 10 %). When the high corner jams at the opening that must flow, the largest flowing pile is searched by bisection along the
 diagonal between the corners (``BISECT_STEPS`` trials), since a steeper pile there is only
-reached by a card that still flows.
+reached by a card that still flows.  When the target is still above every pile found and more
+than one parameter moves, the steepest emptying point is pushed off the diagonal, one parameter
+at a time toward its high end (its end first, then ``PUSH_STEPS`` bisection trials while it
+jams), each push starting from the steepest emptying point so far: a pile that needs strong
+rolling resistance with moderate cohesion lies off the diagonal (studies/known_card_fits: the
+diagonal of ``--model cohesive`` at the paper scale reached 22.8 deg, the card the film was made
+from, inside the space, 30 deg).
 
 Each point is one fill (``repeats = flow_votes = 1``) and the no-flow opening is not run: the check
 is a cheap bound, not a fit. The pile of a few hundred grains scatters by a few degrees from fill
 to fill (studies/hopper_reach: 6 deg between seeds at one paper-scale point), so the target is
 refused only when it is more than its tolerance plus ``MARGIN_DEG`` outside the range. The range
-is sampled, not proven: a point off the diagonal may be steeper than any point on it.
+is sampled, not proven: a point off the sampled lines may be steeper than any point on them,
+and the refusal says so (``--no-reach-check`` runs the fit anyway).
 
 Results are cached per point in a JSON file beside the sqlite database (``<db stem>_reach.json``;
 ``./calib_reach.json`` for other storages; ``$CALIB_REACH_CACHE`` overrides), keyed by the
@@ -39,11 +46,13 @@ from types import SimpleNamespace
 
 from calib.errors import MeasurementError
 
-__all__ = ["check_reach", "corner_points", "cache_path_for", "MARGIN_DEG", "BISECT_STEPS", "EMPTIED_FRACTION"]
+__all__ = ["check_reach", "corner_points", "cache_path_for", "MARGIN_DEG", "BISECT_STEPS", "PUSH_STEPS",
+           "EMPTIED_FRACTION"]
 
 EMPTIED_FRACTION = 0.9   #: a point "flows" for the reach when this much of the mass left the hopper
 MARGIN_DEG = 2.0     #: fill-to-fill scatter of a single-fill corner angle allowed beyond the tolerance
 BISECT_STEPS = 3     #: trials spent finding the largest flowing pile when the high corner jams
+PUSH_STEPS = 2       #: bisection trials per parameter when pushing one at a time off the diagonal
 _CACHE_VERSION = 1
 
 
@@ -136,11 +145,13 @@ class _Runner:
                                        repose_deg=targets.repose_deg, repose_tol_deg=targets.repose_tol_deg)
         self.cache_path = cache_path
         self.cache = _load_cache(cache_path)
-        self.n_run = 0
+        self.n_run = 0      # trials simulated (the others came from the cache)
+        self.n_calls = 0    # points asked for
 
     def __call__(self, label: str, vals: dict) -> dict:
         from calib.fit.trial import simulate
 
+        self.n_calls += 1
         card = self.card_in.with_values(**vals)
         key = _key(card, self.cfg, self.targets.opening_m)
         hit = key in self.cache
@@ -180,6 +191,38 @@ def _pct(v):
     return "-" if v is None else f"{100 * v:.0f}%"
 
 
+def _angles(flowing) -> list:
+    return [(r["angle_deg"], label, vals) for label, vals, r in flowing if r["angle_deg"] is not None]
+
+
+def _push_each(run, space, flowing) -> None:
+    """From the steepest emptying point, raise each angle-raising parameter in turn toward its
+    high end (the end first, then bisection while it jams), keeping the steepest emptying point
+    found as the next start; emptying points are appended to ``flowing``."""
+    from calib.fit.space import ANGLE_RAISING
+
+    best = max(_angles(flowing), key=lambda x: x[0])
+    start, top = dict(best[2]), best[0]
+    for p in [q for q in space if q.name in ANGLE_RAISING]:
+        lo, hi = p.normalised(start[p.name]), 1.0
+        if lo >= 1.0:
+            continue
+        t = 1.0
+        for _ in range(1 + PUSH_STEPS):
+            vals = dict(start, **{p.name: p.at(t)})
+            r = run(f"push {_describe({p.name: p.at(t)})}", vals)
+            if _empties(r):
+                flowing.append((f"push {p.name}", vals, r))
+                if r["angle_deg"] is not None and r["angle_deg"] > top:
+                    start, top = vals, r["angle_deg"]
+                if t >= 1.0:
+                    break
+                lo = t
+            else:
+                hi = t
+            t = 0.5 * (lo + hi)
+
+
 def check_reach(card_in, space, targets, sim_cfg, model: str, cache_path: str, log=print) -> dict:
     """Run (or reuse) the corner trials and refuse a target outside their range; returns a
     summary dict (range, trials) for the log and the study's user attributes."""
@@ -216,9 +259,13 @@ def check_reach(card_in, space, targets, sim_cfg, model: str, cache_path: str, l
         jam_note = (f"; the high corner ({_describe(points[1][1])}) jams at the {opening} opening that must "
                     f"flow (the hopper does not empty), and along the diagonal it jams from "
                     f"{_describe(_on_diagonal(space, t_hi))}")
-    angles = [(r["angle_deg"], label, vals) for label, vals, r in flowing if r["angle_deg"] is not None]
+    angles = _angles(flowing)
+    if (not high_empties and angles and len(points[0][1]) > 1
+            and targets.repose_deg - targets.repose_tol_deg - MARGIN_DEG > max(a for a, _, _ in angles)):
+        _push_each(run, space, flowing)
+        angles = _angles(flowing)
     n = run.n_run
-    n_total = 2 + (0 if high_empties else BISECT_STEPS)
+    n_total = run.n_calls
     summary = {"model": model, "scale": sim_cfg.scale, "trials": n_total, "run": n,
                "wall_s": round(time.perf_counter() - t0, 1), "high_corner_empties": high_empties,
                "cache": cache_path}
@@ -244,7 +291,7 @@ def check_reach(card_in, space, targets, sim_cfg, model: str, cache_path: str, l
         need = ("the high corner empties the hopper, so the ranges stop short" if high_empties else
                 f"the steepest flowing pile is at {_describe(steeper[2])}")
         raise ReachError(f"{head}; {need}{jam_note}); try {' or '.join(tries) or 'another card'} "
-                         f"(studies/hopper_reach/)")
+                         f"(studies/hopper_reach/; the range is sampled: --no-reach-check runs the fit anyway)")
     if tgt + tol + MARGIN_DEG < a_min:
         raise ReachError(f"{head}; the low corner ({_describe(points[0][1])}) is already steeper); try lower "
                          f"low ends of {', '.join(points[0][1])} (--param NAME=LO:HI) (studies/hopper_reach/)")

@@ -1,4 +1,4 @@
-"""Settled-bed throughput: our engine against LIGGGHTS 3.8 on the same machine, same sitting.
+"""Settled-bed throughput: our engine against LIGGGHTS 3.8 on the same machine, in one run.
 
     apt-get install -y liggghts openmpi-bin
     python benchmarks/bed_vs_liggghts.py --particles 20000 --steps 10000 --rounds 3

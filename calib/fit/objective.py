@@ -29,6 +29,21 @@ FLOW_FRACTION = 0.10
 NOFLOW_FRACTION = 0.02
 
 
+#: (record key, tolerance key, verdict key) of the targets scored beside the angle, weight 0.5 each
+SECONDARY = (("discharge_s", "discharge_tol_s", "discharge_within"),
+             ("mean_rate_kg_s", "mean_rate_tol_kg_s", "mean_rate_within"))
+
+
+def _secondary(rec: dict, key: str, target: float, tol: float, flag: str) -> float:
+    """z^2 of ``rec[key]`` against its target (100 when the trial has no value); sets ``rec[flag]``."""
+    if rec.get(key) is None:
+        rec[flag] = False
+        return 100.0
+    z = (rec[key] - target) / tol
+    rec[flag] = abs(z) <= 1.0
+    return z * z
+
+
 def score(rec: dict, targets) -> dict:
     """Objective, constraints and verdicts from a simulation record (mutates and returns rec)."""
     cons = []
@@ -61,24 +76,10 @@ def score(rec: dict, targets) -> dict:
         z = (angle - targets.repose_deg) / targets.repose_tol_deg
         obj = z * z
         within = abs(z) <= 1.0
-        if targets.discharge_s is not None:
-            if rec.get("discharge_s") is not None:
-                zd = (rec["discharge_s"] - targets.discharge_s) / targets.discharge_tol_s
-                obj += 0.5 * zd * zd
-                rec["discharge_within"] = abs(zd) <= 1.0
-            else:
-                obj += 0.5 * 100.0
-                rec["discharge_within"] = False
-            within = within and rec["discharge_within"]
-        if targets.mean_rate_kg_s is not None:
-            if rec.get("mean_rate_kg_s") is not None:
-                zr = (rec["mean_rate_kg_s"] - targets.mean_rate_kg_s) / targets.mean_rate_tol_kg_s
-                obj += 0.5 * zr * zr
-                rec["mean_rate_within"] = abs(zr) <= 1.0
-            else:
-                obj += 0.5 * 100.0
-                rec["mean_rate_within"] = False
-            within = within and rec["mean_rate_within"]
+        for key, tol_key, flag in SECONDARY:
+            if getattr(targets, key) is not None:
+                obj += 0.5 * _secondary(rec, key, getattr(targets, key), getattr(targets, tol_key), flag)
+                within = within and rec[flag]
         obj = min(obj, PENALTY)
     rec["angle_within"] = angle is not None and abs(angle - targets.repose_deg) <= targets.repose_tol_deg
     rec["constraints"] = cons

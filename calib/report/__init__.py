@@ -82,7 +82,7 @@ def write_report(study, url, out) -> str:
     html_cards(h.append, d.get("card_in"), best, space)
     html_search(h.append, figs, trials, acc, ident, how)
     html_identified(h.append, surf, params)
-    html_extra(h.append, acc, ident, params, surf)
+    html_extra(h.append, acc, params, surf)
     html_trials_table(h.append, all_trials, space)
     html_counts(h.append, figs, all_trials, trials, wall)
     html_tail(h.append)

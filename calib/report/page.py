@@ -168,18 +168,18 @@ def html_identified(w, surf, params) -> None:
     w("</table>")
 
 
-def html_extra(w, acc, ident, params, surf=None) -> None:
+def html_extra(w, acc, params, surf) -> None:
     w("<h2 id='extra'>Which extra measurement would pin down what the hopper cannot</h2><ul>")
     if not acc:
         w("<li>Nothing met the targets, so nothing is pinned yet: widen the search space or check the "
           "targets before asking for extra measurements.</li></ul>")
         return
-    if surf is not None and surf["ok"]:
+    if surf["ok"]:
         loose = [name for name, r in surf["params"].items() if not r["pinned"]]
     else:   # not assessed: the acceptable set's spans show where the sampler went, not what is pinned
         loose = [p.name for p in params]
     for name in loose:
-        why = "not pinned by the targets" if surf is not None and surf["ok"] else "not shown to be pinned"
+        why = "not pinned by the targets" if surf["ok"] else "not shown to be pinned"
         w(f"<li><b>{html.escape(name)}</b> ({why}): "
           f"{html.escape(EXTRA_MEASUREMENT.get(name, 'an independent test sensitive to it'))}</li>")
     if not loose:

@@ -1,0 +1,207 @@
+"""Does a smaller bin give the same anchor forces? (issue 23, item 3)
+
+The anchor's soil failure reaches a finite distance from the rods: ahead of them a passive wedge
+of about depth x tan(45 deg + phi/2) at the surface, beside them a few grain diameters plus the
+wedge's flanks. Beyond that the bin's walls should not matter, and a bin cut down to the drag plus
+margins counted in tool depths should give the whole bin's forces for fewer particles.
+
+Variants (test specs in ``specs/``, written by ``specs``; every bed keeps the built-in test's
+depth: layer counts scale with the bin's floor area):
+
+* quick scale (the built-in ``quick`` test: 16 x 8 cm bin, 3 cm deep rods, 8 cm drag): ``quick``
+  itself, ``quick_long`` (24 cm: 4 cm more soil at each end) and ``quick_wide`` (12 cm: 2 cm more
+  beside each outer rod). If the larger bins agree with ``quick`` within the seed-to-seed
+  scatter, the quick bin's margins (4 cm = 1.33 depths at each end, 1.18 cm = 0.39 depths beside
+  the outer rods' edges) are enough at this depth.
+* paper scale: ``paper_reduced`` cuts the seed's 50 x 25 cm bin to 34 x 10 cm (7 cm = 1.4
+  depths of soil at each end of the 20 cm drag, 2.2 cm = 0.43 depths beside the outer rods),
+  27 % of its particles, and is compared with the whole bin's run (``studies/anchor_paper/run``,
+  one seed).
+
+    python studies/reduced_domain/run_study.py specs
+    python studies/reduced_domain/run_study.py run quick quick_long quick_wide --seeds 0 1 2
+    python studies/reduced_domain/run_study.py run paper_reduced --seeds 0
+    python studies/reduced_domain/run_study.py summary        # results.json, README tables
+
+Runs go to ``runs/VARIANT/sSEED/`` (bed.npz, anchor/): a run whose ``anchor/summary.json``
+exists is skipped, an interrupted one resumes (``dem fill`` and ``dem anchor`` are resumable).
+"""
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+REPO = os.path.dirname(os.path.dirname(HERE))
+SPECS = os.path.join(HERE, "specs")
+RUNS = os.path.join(HERE, "runs")
+PAPER_WHOLE = os.path.join(REPO, "studies", "anchor_paper", "run")
+
+#: variant -> (built-in test it derives from, bin length m, bin width m); None: the built-in itself
+VARIANTS = {
+    "quick": ("quick", None, None),
+    "quick_long": ("quick", 0.24, 0.08),
+    "quick_wide": ("quick", 0.16, 0.12),
+    "paper_reduced": ("paper", 0.34, 0.10),
+}
+#: which variant each is compared with
+REFERENCE = {"quick_long": "quick", "quick_wide": "quick", "paper_reduced": "paper_whole"}
+
+
+def variant_spec(name: str) -> dict:
+    """The test-spec dict of a variant: the built-in's, with the bin resized and the layer
+    counts scaled by the floor area (so the bed keeps its depth)."""
+    from dem.io.test_spec import BUILT_IN
+    base, length, width = VARIANTS[name]
+    spec = copy.deepcopy(BUILT_IN[base])
+    if length is None:
+        return spec
+    area = length * width / (spec["bin_m"]["length"] * spec["bin_m"]["width"])
+    spec["name"] = name
+    spec["bin_m"]["length"] = length
+    spec["bin_m"]["width"] = width
+    spec["layers"] = [{"class": lay["class"], "count": int(round(lay["count"] * area))}
+                      for lay in spec["layers"]]
+    return spec
+
+
+def spec_arg(name: str) -> str:
+    """What ``--test`` gets for a variant: the built-in name, or the spec file."""
+    return VARIANTS[name][0] if VARIANTS[name][1] is None else os.path.join(SPECS, name + ".json")
+
+
+def write_specs() -> None:
+    from dem.util.files import write_text
+    os.makedirs(SPECS, exist_ok=True)
+    for name, (_, length, _) in VARIANTS.items():
+        if length is not None:
+            write_text(os.path.join(SPECS, name + ".json"), json.dumps(variant_spec(name), indent=2) + "\n")
+
+
+def run_one(name: str, seed: int, threads: int) -> dict:
+    """Fill and anchor run of ``name`` with bed seed ``seed`` (skipped when done); wall times."""
+    out = os.path.join(RUNS, name, f"s{seed}")
+    os.makedirs(out, exist_ok=True)
+    done = os.path.join(out, "anchor", "summary.json")
+    if os.path.exists(done):
+        return {"skipped": True}
+    bed = os.path.join(out, "bed.npz")
+    test = spec_arg(name)
+    t0 = time.time()
+    subprocess.run([sys.executable, "-m", "dem.cli", "fill", "--test", test, "--seed", str(seed),
+                    "--threads", str(threads), "--no-progress", "--out", bed], check=True, cwd=REPO)
+    t1 = time.time()
+    subprocess.run([sys.executable, "-m", "dem.cli", "anchor", "--test", test, "--bed", bed,
+                    "--threads", str(threads), "--out", os.path.join(out, "anchor")],
+                   check=True, cwd=REPO)
+    t2 = time.time()
+    with open(os.path.join(out, "wall.json"), "w") as fh:
+        json.dump({"fill_s": t1 - t0, "anchor_s": t2 - t1, "threads": threads,
+                   "load_1min_end": os.getloadavg()[0],
+                   "finished_utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime())}, fh)
+    return {"fill_s": t1 - t0, "anchor_s": t2 - t1}
+
+
+def features_of(run_dir: str, test) -> dict:
+    """The gap diagnosis's features (calib.gap.features) of one ``dem anchor`` output folder."""
+    import numpy as np
+    import pandas as pd
+    from calib.gap.features import force_features, surface_features
+    summ = json.load(open(os.path.join(run_dir, "summary.json")))
+    frame = pd.read_csv(os.path.join(run_dir, "forces.csv"))
+    feats = force_features(frame, summ["phase_end_times_s"])
+    surf = os.path.join(run_dir, "surface.npz")
+    if os.path.exists(surf):
+        s = np.load(surf)
+        feats.update(surface_features(s["after_m"], s["x_m"], s["y_m"], test))
+    feats["particles"] = summ["particles"]
+    feats["run_wall_s"] = summ["run_wall_s"]
+    feats["particle_steps_per_s"] = summ["particle_steps_per_s"]
+    return feats
+
+
+def _stats(values: list) -> dict:
+    import numpy as np
+    v = np.asarray(values, float)
+    return {"mean": float(v.mean()), "sd": float(v.std(ddof=1)) if v.size > 1 else None, "n": int(v.size),
+            "values": [float(x) for x in v]}
+
+
+def summary() -> dict:
+    from calib.gap.features import ALL_FEATURES
+    from dem.io.test_spec import test_spec_from_dict
+    from dem.util.files import write_text
+    per_variant = {}
+    for name in VARIANTS:
+        test = test_spec_from_dict(variant_spec(name))
+        runs = sorted(d for d in os.listdir(os.path.join(RUNS, name))
+                      if os.path.exists(os.path.join(RUNS, name, d, "anchor", "summary.json"))) \
+            if os.path.isdir(os.path.join(RUNS, name)) else []
+        if not runs:
+            continue
+        feats = [features_of(os.path.join(RUNS, name, d, "anchor"), test) for d in runs]
+        per_variant[name] = {"seeds": runs, "features": {k: _stats([f[k] for f in feats]) for k in feats[0]}}
+    if os.path.exists(os.path.join(PAPER_WHOLE, "summary.json")):
+        from dem.io.test_spec import BUILT_IN
+        test = test_spec_from_dict(copy.deepcopy(BUILT_IN["paper"]))
+        f = features_of(PAPER_WHOLE, test)
+        per_variant["paper_whole"] = {"seeds": ["s0"], "features": {k: _stats([v]) for k, v in f.items()}}
+    compare = {}
+    for name, ref in REFERENCE.items():
+        if name not in per_variant or ref not in per_variant:
+            continue
+        rows = {}
+        for feat in ALL_FEATURES:
+            a = per_variant[name]["features"].get(feat.name)
+            b = per_variant[ref]["features"].get(feat.name)
+            if a is None or b is None or not (math.isfinite(a["mean"]) and math.isfinite(b["mean"])):
+                continue
+            sds = [s for s in (a["sd"], b["sd"]) if s is not None]
+            scatter = math.sqrt(sum(s * s for s in sds) / len(sds)) if sds else None
+            diff = a["mean"] - b["mean"]
+            rows[feat.name] = {"variant": a["mean"], "reference": b["mean"], "diff": diff,
+                               "diff_pct": 100.0 * diff / b["mean"] if b["mean"] else None,
+                               "seed_sd": scatter,
+                               "diff_in_sd": diff / scatter if scatter else None,
+                               "within_scatter": (abs(diff) <= scatter) if scatter else None}
+        compare[f"{name} vs {ref}"] = rows
+    result = {"variants": per_variant, "compare": compare}
+    write_text(os.path.join(HERE, "results.json"), json.dumps(result, indent=2) + "\n")
+    return result
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description="reduced-domain anchor study (issue 23)")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    sub.add_parser("specs", help="write the variants' test specs into specs/")
+    r = sub.add_parser("run", help="fill and run variants")
+    r.add_argument("variants", nargs="+", choices=sorted(VARIANTS))
+    r.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    r.add_argument("--threads", type=int, default=2)
+    sub.add_parser("summary", help="features per variant and the comparisons -> results.json")
+    a = ap.parse_args(argv)
+    if a.cmd == "specs":
+        write_specs()
+    elif a.cmd == "run":
+        write_specs()
+        for seed in a.seeds:
+            for name in a.variants:
+                print(name, seed, run_one(name, seed, a.threads), flush=True)
+    else:
+        res = summary()
+        for key, rows in res["compare"].items():
+            print(key)
+            for feat, row in rows.items():
+                print(f"  {feat:28s} {row['variant']:10.4g} {row['reference']:10.4g} "
+                      f"{row['diff_pct'] if row['diff_pct'] is not None else float('nan'):7.1f} %  "
+                      f"{row['diff_in_sd'] if row['diff_in_sd'] is not None else float('nan'):6.2f} sd")
+
+
+if __name__ == "__main__":
+    main()

@@ -8,13 +8,27 @@ from __future__ import annotations
 
 import numpy as np
 
+from dem.engine.contact import BOND_INTACT
 from dem.engine.kernels import PAIR_OUT_COLS
+from dem.engine.materials import law_classes
 from dem.engine.neighbors import (PairSearch, bin_particles, carry_pair_state, carry_wall_state,
                                   cell_axes, cell_strides, drop_fixed_pairs, gather_blocks,
                                   outside_domain, pair_blocks, transpose_cross_pairs)
 from dem.engine.recycle import Recycled, zero_rows
 from dem.engine.walls import wall_candidates
 from dem.util.errors import SimulationError
+
+
+def drop_spent_bonds(sim) -> None:
+    """Once no bond is intact, forget the bond arrays (``has_bonds`` off): a broken bond acts as
+    no bond in the contact law (:func:`dem.engine.contact.contact_law`), so the forces are the
+    same bits, and the pair kernel no longer reads a bond state per listed pair. Counters
+    (``bonds_broken``, ``bonds_lost_by_separation``) keep their values; ``install_bonds`` starts
+    new arrays."""
+    if sim.has_bonds and not np.any(sim.bond_state == BOND_INTACT):
+        sim.bond_state = np.zeros(0, dtype=np.int8)
+        sim.bond_ref = np.zeros(0)
+        sim.has_bonds = False
 
 
 class NeighbourLists:
@@ -107,6 +121,7 @@ class NeighbourLists:
         if self.has_bonds:
             self.bonds_lost_by_separation += int(lost.sum())
             self.bond_state, self.bond_ref = state, ref
+            drop_spent_bonds(self)
         self.pair_start, self.pair_i, self.pair_j, self.pair_hist = start, pi, pj, hist
         # wall candidates, sorted by particle then primitive
         self._update_tool_world(self.time)
@@ -148,8 +163,11 @@ class NeighbourLists:
         pair blocks (from the positions of the last rebuild, ``pos_ref``, so a reloaded run
         gets the same blocks and the same sums), the cross-block reaction slots by j, the
         kernels' output rows, the pair activity flags (all on: the next force evaluation visits
-        every pair) and the gather's work blocks."""
+        every pair), the gather's work blocks and the particles' law classes (``law_mat``,
+        :func:`dem.engine.materials.law_classes`: what the kernels get as material ids)."""
         n = self.n_particles
+        table = getattr(self, "_table", None)
+        self.law_mat = self.mat if table is None else law_classes(table)[self.mat]
         self.pair_blocks = pair_blocks(self.pos_ref, self.rad, self.pair_start, self.pair_j)
         self.jstart, self.jslot = transpose_cross_pairs(n, self.pair_start, self.pair_j,
                                                         self.pair_blocks)

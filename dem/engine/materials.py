@@ -172,6 +172,21 @@ def pair_table(materials: list[Material], laws: dict[tuple[int, int], ContactLaw
     return table
 
 
+def law_classes(table: np.ndarray) -> np.ndarray:
+    """Per material id, the lowest id whose laws with every material are the same bits (its
+    rows of ``table`` equal): the kernels look laws up by these classes, so that a bed of two
+    materials that differ only in size or density (the seed's fine and coarse classes) reads one
+    law. The results are those of the material ids, bit for bit (the same table rows)."""
+    n = table.shape[0]
+    cls = np.arange(n, dtype=np.int64)
+    for a in range(n):
+        for b in range(a):
+            if cls[b] == b and np.array_equal(table[a], table[b]):
+                cls[a] = b
+                break
+    return cls
+
+
 def rayleigh_time(material: Material, radius: float) -> float:
     """Rayleigh wave time (s) of a sphere: pi R sqrt(rho/G) / (0.1631 nu + 0.8766)."""
     return math.pi * radius * math.sqrt(material.density / material.shear_modulus) / (

@@ -347,8 +347,10 @@ class Simulation(NeighbourLists):
                 bar.close()
 
     def _kernel_args(self):
+        # the kernels look laws up by law class (equal table rows: the same bits, one law row per
+        # block for the seed's fine and coarse grains)
         state = (self.pos, self.vel, self.omg, self.force, self.torque, self.rad, self.mass,
-                 self.inv_mass, self.inv_inertia, self.mat, self.pos_ref, self.disp2)
+                 self.inv_mass, self.inv_inertia, self.law_mat, self.pos_ref, self.disp2)
         pairs = (self.pair_start, self.pair_i, self.pair_j, self.jstart, self.jslot, self.pair_hist,
                  self.bond_state, self.bond_ref, self.pair_out, self.pair_active, self.pair_blocks)
         cands = (self.cand_start, self.cand_k, self.cand_hist, self.cand_out, self.tool_cands,
@@ -441,7 +443,7 @@ class Simulation(NeighbourLists):
         self.records.append(row)
 
     #: work arrays rebuilt from the state on load, not stored in a checkpoint
-    _TRANSIENT = ("pair_out", "pair_active", "cand_out", "disp2", "jstart", "jslot", "jlist",
+    _TRANSIENT = ("pair_out", "pair_active", "cand_out", "disp2", "jstart", "jslot", "jlist", "law_mat",
                   "pair_blocks", "gather_blocks", "_pair_hist_buffers", "_pair_search_buffers")
 
     def state(self) -> dict:

@@ -3,15 +3,18 @@
     python benchmarks/anchor_profile.py --bed BED.npz --test quick --out DIR [--threads 2]
 
 Makes (once, kept in DIR) two checkpoints of the anchor run on BED: one in the middle of the
-insertion and one in the middle of the drag. From each, and from a settled bench bed of the same
-particle count (:func:`dem.trials.bench.build_bed`, made once and kept), it times a window of
+insertion and one in the middle of the drag. From each, and from the bench bed of the same
+particle count (:func:`dem.trials.bench.build_bed`, made once and kept) after each of
+``--bench-settle-steps`` (``dem bench bed`` settles 30,000 steps, 0.15 s, after which a
+5,000-grain bed is still partly falling; 200,000 steps let it come to rest), it times a window of
 ``--steps`` steps as a whole (``Simulation.run``, with every list rebuild timed on its own), then
 each kernel of the step on its own (``--reps`` calls on the window's end state): the opening kick
 and drift, the pair forces, the gather with the walls and tools, the tool-load sum. It also counts
 what each step works on: listed pairs and touching pairs per particle, the share of listed pairs
 that cross pair blocks, wall/tool candidates per particle, rebuilds per 1000 steps, bonds.
 Prints one JSON document (and writes DIR/profile.json): per window, the seconds per step of each
-part and the counts. Kernel times are per call, so they add up to less than the whole step
+part and the counts, and the touching-pair steps per second (contacts x steps / s: the work a
+step does, whatever the number of particles). Kernel times are per call, so they add up to less than the whole step
 (the kernels' own Python dispatch is in the whole-step time only once per chunk).
 """
 from __future__ import annotations
@@ -51,12 +54,14 @@ def _anchor_checkpoints(bed_path: str, test: str, out: str, threads: int) -> dic
     return paths
 
 
-def _bench_checkpoint(n: int, out: str, threads: int) -> str:
-    path = os.path.join(out, f"bench_{n}.ckpt")
+def _bench_checkpoint(n: int, settle_steps: int, out: str, threads: int) -> str:
+    """The bench bed of ``n`` grains after ``settle_steps`` steps (``dem bench bed`` settles
+    30,000 = 0.15 s: at 5,000 grains many are then still falling)."""
+    path = os.path.join(out, f"bench_{n}_{settle_steps}.ckpt")
     if not os.path.exists(path):
         from dem.trials.bench import build_bed
         sim = build_bed(n, seed=1, threads=threads)
-        sim.run(steps=30000)
+        sim.run(steps=settle_steps)
         sim.save_checkpoint(path)
     return path
 
@@ -82,6 +87,8 @@ def _counts(sim) -> dict:
         "primitives": int(len(sim.walls)), "tool_primitives": tool_prims,
         "bond_slots": int(sim.bond_state.size), "bonds_intact": int(sim.bonds_intact),
         "dt_s": float(sim.dt), "record_every": int(sim.record_every),
+        "top_z_m": float(sim.pos[:, 2].max()),
+        "kinetic_energy_per_particle_J": sim.kinetic_energy() / n,
     }
 
 
@@ -170,6 +177,7 @@ def profile_window(ckpt: str, steps: int, reps: int, threads: int) -> dict:
     res.update(_time_kernels(sim, reps))
     kern = sum(res[k] for k in ("kick_drift_s", "pair_forces_s", "gather_forces_s", "tool_loads_s"))
     res["other_s_per_step"] = res["step_s"] - res["rebuild_s_per_step"] - kern
+    res["touching_pair_steps_per_s"] = res["touching_pairs_per_particle"] * res["particle_steps_per_s"]
     return res
 
 
@@ -181,6 +189,8 @@ def main(argv=None) -> None:
     ap.add_argument("--steps", type=int, default=4000, help="steps per timed window")
     ap.add_argument("--reps", type=int, default=200, help="calls per kernel timing")
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--bench-settle-steps", type=int, nargs="+", default=[30000, 200000],
+                    help="settling steps of the bench bed (dem bench bed: 30000)")
     a = ap.parse_args(argv)
     for name in ("steps", "reps", "threads"):
         if getattr(a, name) < 1:
@@ -190,7 +200,8 @@ def main(argv=None) -> None:
     paths = _anchor_checkpoints(a.bed, a.test, a.out, a.threads)
     from dem.io.checkpoint import load_checkpoint
     n = load_checkpoint(paths["drag"]).n_particles
-    paths["bench_bed"] = _bench_checkpoint(n, a.out, a.threads)
+    for settle in a.bench_settle_steps:
+        paths[f"bench_bed_settled_{settle}"] = _bench_checkpoint(n, settle, a.out, a.threads)
     load = os.getloadavg()[0]
     import numba
     result = {"date_utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime()), "load_1min": load,

@@ -48,10 +48,13 @@ VARIANTS = {
     "quick": ("quick", None, None),
     "quick_long": ("quick", 0.24, 0.08),
     "quick_wide": ("quick", 0.16, 0.12),
+    "quick_long_wide": ("quick", 0.24, 0.12),
+    "quick_xl": ("quick", 0.32, 0.16),
     "paper_reduced": ("paper", 0.34, 0.10),
 }
 #: which variant each is compared with
-REFERENCE = {"quick_long": "quick", "quick_wide": "quick", "paper_reduced": "paper_whole"}
+REFERENCE = {"quick": "quick_xl", "quick_long": "quick_xl", "quick_wide": "quick_xl",
+             "quick_long_wide": "quick_xl", "paper_reduced": "paper_whole"}
 
 
 def variant_spec(name: str) -> dict:

@@ -21,7 +21,7 @@ depth: layer counts scale with the bin's floor area):
     python studies/reduced_domain/run_study.py specs
     python studies/reduced_domain/run_study.py run quick quick_long quick_wide --seeds 0 1 2
     python studies/reduced_domain/run_study.py run paper_reduced --seeds 0
-    python studies/reduced_domain/run_study.py summary        # results.json, README tables
+    python studies/reduced_domain/run_study.py summary        # results.json, results.png
 
 Runs go to ``runs/VARIANT/sSEED/`` (bed.npz, anchor/): a run whose ``anchor/summary.json``
 exists is skipped, an interrupted one resumes (``dem fill`` and ``dem anchor`` are resumable).
@@ -179,6 +179,54 @@ def summary() -> dict:
     return result
 
 
+def _label(name: str) -> str:
+    """'24x12' for a variant's bin in cm."""
+    from dem.io.test_spec import BUILT_IN
+    base, length, width = VARIANTS[name]
+    if length is None:
+        length, width = BUILT_IN[base]["bin_m"]["length"], BUILT_IN[base]["bin_m"]["width"]
+    return f"{100 * length:.0f}x{100 * width:.0f}"
+
+
+def plot(result: dict) -> str:
+    """results.png: each feature per variant (one dot per seed, bar = mean), divided by the
+    mean of the largest quick bin."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from calib.gap.features import ALL_FEATURES
+    from dem.util.files import atomic_open
+    names = [n for n in VARIANTS if n.startswith("quick") and n in result["variants"]]
+    if not names:
+        return ""
+    largest = names[-1]          # VARIANTS lists the quick bins by growing size
+    ref = result["variants"][largest]
+    feats = [f for f in ALL_FEATURES if ref is not None and f.name in ref["features"]]
+    fig, axes = plt.subplots(2, (len(feats) + 1) // 2, figsize=(3.0 * ((len(feats) + 1) // 2), 6.4),
+                             squeeze=False)
+    for ax, feat in zip(axes.flat, feats):
+        norm = ref["features"][feat.name]["mean"]
+        for k, name in enumerate(names):
+            st = result["variants"][name]["features"][feat.name]
+            vals = [v / norm for v in st["values"]]
+            ax.plot([k] * len(vals), vals, "o", ms=4, alpha=0.7)
+            ax.plot([k - 0.3, k + 0.3], [st["mean"] / norm] * 2, "k-", lw=2)
+        ax.axhline(1.0, color="0.6", lw=0.8)
+        ax.set_xticks(range(len(names)))
+        ax.set_xticklabels([_label(n) for n in names], rotation=45, fontsize=7)
+        ax.set_title(f"{feat.name} ({feat.unit})", fontsize=8)
+    for ax in list(axes.flat)[len(feats):]:
+        ax.axis("off")
+    fig.suptitle(f"anchor features by bin size (L x W cm), divided by the mean of {largest} "
+                 f"(quick test's depth and motion, seed card; dots: bed seeds, bars: means)", fontsize=9)
+    fig.tight_layout()
+    path = os.path.join(HERE, "results.png")
+    with atomic_open(path, "wb") as fh:
+        fig.savefig(fh, format="png", dpi=110)
+    plt.close(fig)
+    return path
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description="reduced-domain anchor study (issue 23)")
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -198,6 +246,7 @@ def main(argv=None) -> None:
                 print(name, seed, run_one(name, seed, a.threads), flush=True)
     else:
         res = summary()
+        plot(res)
         for key, rows in res["compare"].items():
             print(key)
             for feat, row in rows.items():

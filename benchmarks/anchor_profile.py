@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 import time
@@ -108,7 +107,6 @@ def _time_kernels(sim, reps: int) -> dict:
     for tool in sim.tools:
         _, tx[tool.index] = tool.motion.pose(sim.time)
     gravity = np.array(sim.gravity)
-    counters = np.zeros(1, dtype=np.int64)
     last = np.zeros((nt, 6))
     total = np.zeros((nt, 6))
     pos_keep = pos.copy()

@@ -1,27 +1,19 @@
-"""Does a smaller bin give the same anchor forces? (issue 23, item 3)
+"""Which bin does the anchor need? (issue 23, item 3; README.md beside this file)
 
 The anchor's soil failure reaches a finite distance from the rods: ahead of them a passive wedge
 of about depth x tan(45 deg + phi/2) at the surface, beside them a few grain diameters plus the
 wedge's flanks. Beyond that the bin's walls should not matter, and a bin cut down to the drag plus
-margins counted in tool depths should give the whole bin's forces for fewer particles.
+margins should give the whole bin's forces for fewer particles.
 
-Variants (test specs in ``specs/``, written by ``specs``; every bed keeps the built-in test's
-depth: layer counts scale with the bin's floor area):
-
-* quick scale (the built-in ``quick`` test: 16 x 8 cm bin, 3 cm deep rods, 8 cm drag): ``quick``
-  itself, ``quick_long`` (24 cm: 4 cm more soil at each end) and ``quick_wide`` (12 cm: 2 cm more
-  beside each outer rod). If the larger bins agree with ``quick`` within the seed-to-seed
-  scatter, the quick bin's margins (4 cm = 1.33 depths at each end, 1.18 cm = 0.39 depths beside
-  the outer rods' edges) are enough at this depth.
-* paper scale: ``paper_reduced`` cuts the seed's 50 x 25 cm bin to 34 x 10 cm (7 cm = 1.4
-  depths of soil at each end of the 20 cm drag, 2.2 cm = 0.43 depths beside the outer rods),
-  27 % of its particles, and is compared with the whole bin's run (``studies/anchor_paper/run``,
-  one seed).
+Variants (test specs in ``specs/``, written by ``specs``), all with the ``quick`` built-in's depth,
+tool and motion (3 cm deep rods, 8 cm drag) and layer counts scaled with the floor area (so every
+bed keeps the built-in's depth): ``quick`` (16 x 8 cm), ``quick_long`` (24 x 8), ``quick_wide``
+(16 x 12), ``quick_long_wide`` (24 x 12), ``quick_xl`` (32 x 16, the reference). The seed's whole
+bin (``studies/anchor_paper/run``, 5 cm deep rods, one seed) is tabulated beside them.
 
     python studies/reduced_domain/run_study.py specs
-    python studies/reduced_domain/run_study.py run quick quick_long quick_wide --seeds 0 1 2
-    python studies/reduced_domain/run_study.py run paper_reduced --seeds 0
-    python studies/reduced_domain/run_study.py summary        # results.json, results.png
+    python studies/reduced_domain/run_study.py run quick quick_long quick_wide quick_long_wide quick_xl --seeds 0 1 2
+    python studies/reduced_domain/run_study.py summary        # results.json, results.png, tables.md
 
 Runs go to ``runs/VARIANT/sSEED/`` (bed.npz, anchor/): a run whose ``anchor/summary.json``
 exists is skipped, an interrupted one resumes (``dem fill`` and ``dem anchor`` are resumable).
@@ -50,11 +42,10 @@ VARIANTS = {
     "quick_wide": ("quick", 0.16, 0.12),
     "quick_long_wide": ("quick", 0.24, 0.12),
     "quick_xl": ("quick", 0.32, 0.16),
-    "paper_reduced": ("paper", 0.34, 0.10),
 }
 #: which variant each is compared with
 REFERENCE = {"quick": "quick_xl", "quick_long": "quick_xl", "quick_wide": "quick_xl",
-             "quick_long_wide": "quick_xl", "paper_reduced": "paper_whole"}
+             "quick_long_wide": "quick_xl"}
 
 
 def variant_spec(name: str) -> dict:
@@ -136,6 +127,23 @@ def _stats(values: list) -> dict:
             "values": [float(x) for x in v]}
 
 
+def pooled_sd(per_variant: dict) -> dict:
+    """Per feature, the seed-to-seed standard deviation of one run, pooled over the quick-scale
+    variants with two or more seeds: sqrt(sum (n_i - 1) sd_i^2 / sum (n_i - 1)). One scale for
+    all bins (the scatter of a 2- or 3-seed sd is itself +-50 %)."""
+    out = {}
+    for feat in next(iter(per_variant.values()))["features"]:
+        num = den = 0.0
+        for name, v in per_variant.items():
+            st = v["features"].get(feat)
+            if not name.startswith("quick") or st is None or st["sd"] is None:
+                continue
+            num += (st["n"] - 1) * st["sd"] ** 2
+            den += st["n"] - 1
+        out[feat] = math.sqrt(num / den) if den > 0 else None
+    return out
+
+
 def summary() -> dict:
     from calib.gap.features import ALL_FEATURES
     from dem.io.test_spec import test_spec_from_dict
@@ -155,6 +163,7 @@ def summary() -> dict:
         test = test_spec_from_dict(copy.deepcopy(BUILT_IN["paper"]))
         f = features_of(PAPER_WHOLE, test)
         per_variant["paper_whole"] = {"seeds": ["s0"], "features": {k: _stats([v]) for k, v in f.items()}}
+    scatter = pooled_sd(per_variant)
     compare = {}
     for name, ref in REFERENCE.items():
         if name not in per_variant or ref not in per_variant:
@@ -165,16 +174,14 @@ def summary() -> dict:
             b = per_variant[ref]["features"].get(feat.name)
             if a is None or b is None or not (math.isfinite(a["mean"]) and math.isfinite(b["mean"])):
                 continue
-            sds = [s for s in (a["sd"], b["sd"]) if s is not None]
-            scatter = math.sqrt(sum(s * s for s in sds) / len(sds)) if sds else None
+            sd = scatter.get(feat.name)
             diff = a["mean"] - b["mean"]
             rows[feat.name] = {"variant": a["mean"], "reference": b["mean"], "diff": diff,
                                "diff_pct": 100.0 * diff / b["mean"] if b["mean"] else None,
-                               "seed_sd": scatter,
-                               "diff_in_sd": diff / scatter if scatter else None,
-                               "within_scatter": (abs(diff) <= scatter) if scatter else None}
+                               "seed_sd": sd, "diff_in_sd": diff / sd if sd else None,
+                               "within_scatter": bool(abs(diff) <= sd) if sd else None}
         compare[f"{name} vs {ref}"] = rows
-    result = {"variants": per_variant, "compare": compare}
+    result = {"variants": per_variant, "pooled_seed_sd": scatter, "compare": compare}
     write_text(os.path.join(HERE, "results.json"), json.dumps(result, indent=2) + "\n")
     return result
 
@@ -227,6 +234,45 @@ def plot(result: dict) -> str:
     return path
 
 
+def _seeds(n: int) -> str:
+    return f"{n} seed" + ("s" if n != 1 else "")
+
+
+def markdown(result: dict) -> str:
+    """The README's tables: mean +- sd (seeds) per variant and feature; each variant's
+    difference from its reference in units of the seed-to-seed sd."""
+    from calib.gap.features import ALL_FEATURES
+    names = [n for n in list(VARIANTS) + ["paper_whole"] if n in result["variants"]]
+    lines = ["| feature | " + " | ".join(f"{n} ({_label(n) if n in VARIANTS else '50x25'}, "
+                                         f"{_seeds(len(result['variants'][n]['seeds']))})" for n in names) + " |",
+             "|---|" + "---|" * len(names)]
+    for feat in ALL_FEATURES:
+        cells = []
+        for n in names:
+            st = result["variants"][n]["features"].get(feat.name)
+            if st is None:
+                cells.append("")
+            else:
+                cells.append(f"{st['mean']:.3g}" + (f" +- {st['sd']:.2g}" if st["sd"] is not None else ""))
+        lines.append(f"| {feat.name} ({feat.unit}) | " + " | ".join(cells) + " |")
+    keys = list(result["compare"])
+    if not keys:
+        return "\n".join(lines) + "\n"
+    lines.append("")
+    lines.append("| feature | " + " | ".join(keys) + " |")
+    lines.append("|---|" + "---|" * len(keys))
+    for feat in ALL_FEATURES:
+        cells = []
+        for k in keys:
+            row = result["compare"][k].get(feat.name)
+            if row is None or row["diff_in_sd"] is None:
+                cells.append("")
+            else:
+                cells.append(f"{row['diff_pct']:+.0f} % ({row['diff_in_sd']:+.1f} sd)")
+        lines.append(f"| {feat.name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description="reduced-domain anchor study (issue 23)")
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -247,6 +293,8 @@ def main(argv=None) -> None:
     else:
         res = summary()
         plot(res)
+        from dem.util.files import write_text
+        write_text(os.path.join(HERE, "tables.md"), markdown(res))
         for key, rows in res["compare"].items():
             print(key)
             for feat, row in rows.items():

@@ -152,24 +152,16 @@ def profile_window(ckpt: str, steps: int, reps: int, threads: int) -> dict:
     sim = load_checkpoint(ckpt)
     sim.threads = threads
     sim.run(steps=20)  # compile / load the cache, first rebuild after the load
-    spent = [0.0, 0]
-    rebuild = sim._rebuild
-
-    def timed_rebuild(*args, **kw):
-        t = time.perf_counter()
-        rebuild(*args, **kw)
-        spent[0] += time.perf_counter() - t
-        spent[1] += 1
-
-    sim._rebuild = timed_rebuild
+    from rebuild_timer import time_rebuilds
+    spent = time_rebuilds(sim)
     t = time.perf_counter()
     sim.run(steps=steps)
     wall = time.perf_counter() - t
-    sim._rebuild = rebuild
+    spent.stop()
     res = {"checkpoint": os.path.basename(ckpt), "steps": steps, "threads": threads,
-           "step_s": wall / steps, "rebuild_s_per_step": spent[0] / steps,
-           "rebuilds_per_1000_steps": 1000.0 * spent[1] / steps,
-           "ms_per_rebuild": 1000.0 * spent[0] / max(spent[1], 1),
+           "step_s": wall / steps, "rebuild_s_per_step": spent.seconds / steps,
+           "rebuilds_per_1000_steps": 1000.0 * spent.count / steps,
+           "ms_per_rebuild": 1000.0 * spent.seconds / max(spent.count, 1),
            "particle_steps_per_s": sim.n_particles * steps / wall}
     res.update(_counts(sim))
     res.update(_time_kernels(sim, reps))

@@ -33,24 +33,16 @@ def main(argv=None) -> None:
     sim = load_checkpoint(a.ckpt)
     sim.threads = a.threads
     sim.run(steps=100)
-    rebuild = sim._rebuild
-    spent = [0.0, 0]
-
-    def timed_rebuild(*args, **kw):
-        t = time.perf_counter()
-        rebuild(*args, **kw)
-        spent[0] += time.perf_counter() - t
-        spent[1] += 1
-
-    sim._rebuild = timed_rebuild
+    from rebuild_timer import time_rebuilds
+    spent = time_rebuilds(sim)
     t = time.perf_counter()
     sim.run(steps=a.steps)
     wall = time.perf_counter() - t
     json.dump({"dem": dem.__file__, "particles": sim.n_particles, "steps": a.steps,
-               "threads": a.threads, "seconds": wall, "rebuilds": spent[1],
-               "rebuild_seconds": spent[0],
-               "ms_per_rebuild": 1e3 * spent[0] / max(spent[1], 1),
-               "rest_ms_per_step": 1e3 * (wall - spent[0]) / a.steps}, sys.stdout)
+               "threads": a.threads, "seconds": wall, "rebuilds": spent.count,
+               "rebuild_seconds": spent.seconds,
+               "ms_per_rebuild": 1e3 * spent.seconds / max(spent.count, 1),
+               "rest_ms_per_step": 1e3 * (wall - spent.seconds) / a.steps}, sys.stdout)
     print()
 
 

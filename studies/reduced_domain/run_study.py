@@ -95,10 +95,10 @@ def run_one(name: str, seed: int, threads: int) -> dict:
                     "--threads", str(threads), "--out", os.path.join(out, "anchor")],
                    check=True, cwd=REPO)
     t2 = time.time()
-    with open(os.path.join(out, "wall.json"), "w") as fh:
-        json.dump({"fill_s": t1 - t0, "anchor_s": t2 - t1, "threads": threads,
-                   "load_1min_end": os.getloadavg()[0],
-                   "finished_utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime())}, fh)
+    from dem.util.files import write_text
+    write_text(os.path.join(out, "wall.json"), json.dumps(
+        {"fill_s": t1 - t0, "anchor_s": t2 - t1, "threads": threads, "load_1min_end": os.getloadavg()[0],
+         "finished_utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime())}))
     return {"fill_s": t1 - t0, "anchor_s": t2 - t1}
 
 

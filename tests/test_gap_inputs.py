@@ -94,6 +94,7 @@ def test_cli_errors_are_one_line_and_leave_nothing(tmp_path):
          "does not exist"),
         (["--test", "micro", "--out", str(tmp_path / "o5")], "needs --measured"),
         (["selfcheck", "--cases", "0", "--out", str(tmp_path / "o6")], "--cases must be >= 1"),
+        (["selfcheck", "--scan-noise", "0.5", "--out", str(tmp_path / "o7")], "--scan-noise must be in [0, 0.01] m"),
     ]
     for args, message in cases:
         r = _calib(args, tmp_path)

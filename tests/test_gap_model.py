@@ -93,6 +93,42 @@ def test_ranking_recovers_effect_and_magnitude_and_flags_twins():
     assert {twins["fits"][0]["name"], twins["tied_with_first"][0]} == {"A", "C"}
 
 
+def test_detectability_finds_where_an_effect_leaves_the_noise():
+    # one feature, sigma 1, delta = 10 m: chi2 = 100 m^2 reaches the p = 1e-3 chi2 of one degree
+    # of freedom (10.83) at m = 0.329; the 40-step scan from the baseline first passes it at 0.35
+    e = _fake_effect("A")
+    r = model.Response(e, [(0.0, {"a": 0.0}), (0.5, {"a": 5.0}), (1.0, {"a": 10.0})])
+    d = model.detectability(r, {"a": 1.0}, ["a"])
+    assert d["threshold_chi2"] == pytest.approx(10.828, abs=1e-3)
+    assert d["detectable"] and len(d["sides"]) == 1
+    assert d["sides"][0]["chi2_at_end"] == pytest.approx(100.0)
+    assert d["sides"][0]["detectable_from"] == pytest.approx(0.35)
+    weak = model.detectability(r, {"a": 4.0}, ["a"])        # chi2 at the end 6.25: never seen
+    assert not weak["detectable"] and weak["sides"][0]["detectable_from"] is None
+    # two sides of a log effect: only the strong side is detectable
+    s = Effect("S", "x", "s", 1.0, lambda s, m: s, lambda c: (0.5, 2.0), lambda c: (0.5, 2.0), scale="log")
+    rs = model.Response(s, [(1.0, {"a": 0.0}), (0.5, {"a": -1.0}), (2.0, {"a": 20.0})])
+    sides = model.detectability(rs, {"a": 1.0}, ["a"])["sides"]
+    assert [x["end"] for x in sides] == [0.5, 2.0]
+    assert sides[0]["detectable_from"] is None and sides[1]["detectable_from"] is not None
+    assert model.toward(rs, 2.0, 0.5) == pytest.approx(math.sqrt(2.0))
+
+
+def test_selfcheck_draws_only_what_is_allowed_and_repeats_itself():
+    from calib.gap.selfcheck import draw_case
+    ea, eb = _fake_effect("A"), _fake_effect("B", scale="log", baseline=1.0)
+    eb = Effect("B", "x", "b", 1.0, lambda s, m: s, lambda c: (0.4, 2.5), lambda c: (0.3, 3), scale="log")
+    free = [draw_case([ea, eb], {}, np.random.default_rng(3)) for _ in range(1)]
+    again = [draw_case([ea, eb], {}, np.random.default_rng(3)) for _ in range(1)]
+    assert [(e.name, m) for e, m in free] == [(e.name, m) for e, m in again]
+    rng = np.random.default_rng(0)
+    only = [draw_case([ea, eb], {}, rng, {"B": [2.5]}) for _ in range(40)]
+    assert {e.name for e, _ in only} == {"B"}
+    assert all(math.sqrt(2.5) - 1e-9 <= m <= 2.5 for _, m in only)      # 50-100 % of the way in log m
+    with pytest.raises(ValueError, match="no effect"):
+        draw_case([ea, eb], {}, rng, {})
+
+
 def test_log_effect_interpolates_in_log_magnitude():
     e = Effect("S", "x", "s", 1.0, lambda s, m: s, lambda c: (0.5, 2.0), lambda c: (0.5, 2.0), scale="log")
     r = model.Response(e, [(1.0, {"a": 0.0}), (0.5, {"a": -1.0}), (2.0, {"a": 1.0})])

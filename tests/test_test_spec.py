@@ -52,7 +52,7 @@ def test_built_ins_reproduce_the_scales_exactly():
                   "retract_speed_m_s", "hold_s", "orientation_deg"):
             assert getattr(got, k) == getattr(cfg, k), (name, k)
         assert got.start_x_m == -0.5 * cfg.drag_m     # --scale's default start
-    assert set(BUILT_IN) == {"paper", "quick", "micro"}
+    assert set(BUILT_IN) == {"paper", "quick", "micro", "micro_wide"}
 
 
 @pytest.mark.parametrize("change, message", [

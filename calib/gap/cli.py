@@ -15,7 +15,7 @@ def add_arguments(p) -> None:
     p.add_argument("--measured", nargs="+", metavar="RUN.csv", default=None,
                    help="measured repeats of the test (t_s, x_m, z_m, holding_N, perpendicular_N)")
     p.add_argument("--test", metavar="TEST", default=None,
-                   help="test spec JSON or built-in name (paper, quick, micro); selfcheck default micro")
+                   help="test spec JSON or built-in name (paper, quick, micro, micro_wide); selfcheck default micro_wide")
     p.add_argument("--card", "--card-in", dest="card", metavar="CARD.json", default=None,
                    help="calibrated card (calib fit's output; default: the seed's Table 1)")
     p.add_argument("--holdout", nargs="+", metavar="RUN.csv", default=None,
@@ -37,6 +37,14 @@ def add_arguments(p) -> None:
                    help="bed seeds each fingerprint is averaged over (<= --sim-seeds; selfcheck: all)")
     p.add_argument("--noise", type=float, default=0.03,
                    help="selfcheck: measurement noise, fraction of the largest force, in [0, 0.5]")
+    p.add_argument("--draw", choices=["detectable", "all"], default="detectable",
+                   help="selfcheck: draw cases only on the effects (and sides) the test can show "
+                        "at all (default), or on every effect")
+    p.add_argument("--scan-noise", type=float, default=5e-4, metavar="M",
+                   help="selfcheck: the measured data include a surface scan with this height noise "
+                        "(m, in [0, 0.01]; default 0.0005)")
+    p.add_argument("--no-surface", action="store_true",
+                   help="selfcheck: measured data are forces only (no surface scan)")
     p.add_argument("--storage", metavar="URL", default=None,
                    help="optuna storage of the runs (shared with calibration workers; default "
                         "sqlite OUT/gap_runs.db)")
@@ -56,6 +64,8 @@ def _check(a) -> None:
                         ("--jobs", a.jobs, 1), ("--threads", a.threads, 1)):
         if v < lo:
             raise MeasurementError(f"{name} must be >= {lo}, got {v}")
+    if not 0 <= a.scan_noise <= 0.01:
+        raise MeasurementError(f"--scan-noise must be in [0, 0.01] m, got {a.scan_noise}")
     if not 0 <= a.noise <= 0.5:
         raise MeasurementError(f"--noise must be in [0, 0.5], got {a.noise}")
     if a.mode != "worker" and not a.out:
@@ -64,7 +74,7 @@ def _check(a) -> None:
         if not a.measured:
             raise MeasurementError("calib gap needs --measured RUN.csv [RUN.csv ...]")
         if not a.test:
-            raise MeasurementError("calib gap needs --test TEST.json (or a built-in name: paper, quick, micro)")
+            raise MeasurementError("calib gap needs --test TEST.json (or a built-in name: paper, quick, micro, micro_wide)")
     if a.mode == "worker" and not a.storage:
         raise MeasurementError("calib gap worker needs --storage URL (the diagnosis' storage)")
 
@@ -77,7 +87,7 @@ def run(a) -> int:
         from calib.gap.effects import select
         card = load_card(a.card)
         effects = select(a.effects)
-        test = load_test_spec(a.test or "micro") if a.mode != "worker" else None
+        test = load_test_spec(a.test or ("micro_wide" if a.mode == "selfcheck" else "micro")) if a.mode != "worker" else None
         if test is not None:
             check_card_classes(test, card)
         holdout_test = load_test_spec(a.holdout_test) if a.holdout_test else None
@@ -99,11 +109,13 @@ def run(a) -> int:
         from calib.gap.selfcheck import run_selfcheck
         out = run_selfcheck(a.cases, a.seed, a.out, test, card, effects, a.storage, a.repeats, a.noise,
                             sim_seeds=a.sim_seeds, jobs=a.jobs, threads=a.threads,
-                            progress=not a.no_progress)
+                            progress=not a.no_progress, draw=a.draw,
+                            scan_sd_m=None if a.no_surface else a.scan_noise)
         if a.json:
             print(json.dumps(out, indent=2))
         else:
-            print(f"selfcheck: {len(out['cases'])} cases, first-ranked right in {100 * out['accuracy']:.0f} %, "
+            print(f"selfcheck: {len(out['cases'])} cases drawn on {', '.join(out['drawable_effects'] if out['draw'] == 'detectable' else out['effects'])}, "
+                  f"first-ranked right in {100 * out['accuracy']:.0f} %, "
                   f"{out['flagged_indistinguishable']} flagged indistinguishable, mean held-out gap closed "
                   f"{100 * (out['mean_holdout_gap_closed'] or 0):.0f} %; {a.out}/selfcheck.json")
         return 0

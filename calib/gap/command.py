@@ -51,6 +51,14 @@ def _statement(analysis: dict, skipped: dict) -> str:
               ", ".join(d["effects"][1] for d in analysis["indistinguishable"]) + " (see 'indistinguishable')")
     if first["score"] < 0.3:
         s += "; no effect of the library explains most of the gap"
+    if analysis["ranked"]["chi2_baseline"] < analysis["gap_threshold_chi2"]:
+        s += (f"; the gap itself is within the scatter (chi2 {analysis['ranked']['chi2_baseline']:.3g} < "
+              f"{analysis['gap_threshold_chi2']:.3g}, what noise alone exceeds once in a thousand): "
+              "no effect is needed to explain it")
+    blind = [d["name"] for d in analysis["detectability"] if not d["detectable"]]
+    if blind:
+        s += ("; this test cannot detect " + ", ".join(blind) +
+              " anywhere in their design ranges (see 'detectability')")
     return s + "."
 
 
@@ -114,6 +122,7 @@ def run_gap(measured, test, card, out_dir, holdout=None, holdout_test=None, surf
                     "statement": _statement(analysis, diag.skipped)},
         "shrink": shrink, "best_pair": analysis["pair"] and {k: v for k, v in analysis["pair"].items() if k != "prediction"},
         "indistinguishable": analysis["indistinguishable"],
+        "detectability": analysis["detectability"],
         "hopper": hopper, "skipped_effects": diag.skipped,
         "runs": {"count": len(set(all_keys)), "new": len(set(all_keys) - before),
                  "particles": sorted({results[k]["particles"] for k in all_keys}),

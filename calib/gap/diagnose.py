@@ -175,6 +175,7 @@ def analyse(diag: Diagnosis, results: dict, measured_list: list[dict], surface: 
         if n not in sigma_any and math.isfinite(base.get(n, float("nan"))):
             s = sd_sim.get(n, float("nan"))
             sigma_any[n] = max(s if math.isfinite(s) else model.ASSUMED_REL_SD * abs(base[n]), 1e-9)
+    detect = [model.detectability(r, sigma, feats, corr) for r in responses]
     by_name = {r.effect.name: r for r in responses}
     fits = {f["name"]: f for f in ranked["fits"]}
     first = ranked["fits"][0]
@@ -191,7 +192,8 @@ def analyse(diag: Diagnosis, results: dict, measured_list: list[dict], surface: 
     return {"measured": measured, "sd_used": sd_used, "sigma": sigma, "base": base, "sd_sim": sd_sim,
             "sd_sim_rel": rel, "sd_sim_dof": dof, "correlation": None if corr is None else corr.tolist(),
             "features_used": feats, "notes": notes, "ranked": ranked, "pair": pair,
-            "effects": effects, "indistinguishable": indist,
+            "effects": effects, "indistinguishable": indist, "detectability": detect,
+            "gap_threshold_chi2": model.detection_threshold(len(feats)),
             "holdout_measured": model.stats(holdout_list, names) if holdout_list else None,
             "holdout_n": len(holdout_list or [])}
 

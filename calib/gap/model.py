@@ -38,6 +38,9 @@ ASSUMED_REL_SD = 0.15
 #: that is ~0 in both the data and the simulation must not get a vanishing uncertainty
 UNIT_FLOOR = {"N": 1e-3, "J": 1e-5, "N/m": 0.05, "m": 1e-4}
 DISTINCT_CHI2 = 4.0
+#: an effect is detectable on a test when the gap it makes alone reaches the chi2 that pure
+#: noise exceeds with this probability (chi2 distribution, one degree of freedom per feature)
+DETECT_P = 1e-3
 FLOOR_REL = 0.02
 GRID = 121
 
@@ -164,6 +167,50 @@ def chi2(residual: dict, sigma: dict, feats: list[str], corr: np.ndarray | None 
     if corr is None:
         return float(z @ z)
     return float(z @ np.linalg.solve(corr, z))
+
+
+def detection_threshold(n_features: int) -> float:
+    """chi2 that noise alone exceeds with probability ``DETECT_P`` over ``n_features`` features."""
+    from scipy.stats import chi2 as chi2_dist
+    return float(chi2_dist.ppf(1.0 - DETECT_P, max(int(n_features), 1)))
+
+
+def fingerprint_chi2(resp: "Response", m: float, sigma: dict, feats: list[str], corr=None) -> float:
+    """chi2 of the gap the effect alone makes at magnitude m (its interpolated fingerprint
+    against the diagnosis' uncertainties): how clearly the test shows it."""
+    return chi2({f: resp.delta(m, f) for f in feats}, sigma, feats, corr)
+
+
+def side_ends(resp: "Response") -> list[float]:
+    """The far design magnitude on each side of the baseline (below first)."""
+    b = resp.effect.baseline
+    below, above = [m for m in resp.m if m < b], [m for m in resp.m if m > b]
+    return ([float(min(below))] if below else []) + ([float(max(above))] if above else [])
+
+
+def toward(resp: "Response", end: float, u: float) -> float:
+    """The magnitude a share u of the way from the baseline to ``end`` (in log m for a log effect)."""
+    b = resp.effect.baseline
+    if resp.effect.scale == "log":
+        return float(math.exp(math.log(b) + u * (math.log(end) - math.log(b))))
+    return float(b + u * (end - b))
+
+
+def detectability(resp: "Response", sigma: dict, feats: list[str], corr=None) -> dict:
+    """Whether the test (with the given uncertainties) can see the effect at all: per side of
+    the baseline, chi2 of the effect's fingerprint at the design range's end and the smallest
+    magnitude from which it reaches :func:`detection_threshold` (None: nowhere in the design
+    range). An effect that is not detectable cannot be told from noise, whatever the ranking."""
+    thr = detection_threshold(len(feats))
+    sides = []
+    for end in side_ends(resp):
+        grid = [end] if resp.effect.discrete else [toward(resp, end, u) for u in np.linspace(0, 1, 41)[1:]]
+        c = [fingerprint_chi2(resp, m, sigma, feats, corr) for m in grid]
+        hit = next((m for m, ci in zip(grid, c) if ci >= thr), None)
+        sides.append({"end": end, "chi2_at_end": c[-1], "detectable_from": hit})
+    return {"name": resp.effect.name, "unit": resp.effect.unit, "threshold_chi2": thr,
+            "p_noise": DETECT_P, "sides": sides,
+            "detectable": any(s["detectable_from"] is not None for s in sides)}
 
 
 def predict(base: dict, responses: list, magnitudes: list, feats: list[str]) -> dict:

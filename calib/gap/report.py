@@ -129,6 +129,13 @@ def write_report(out_dir: str, gap: dict, measured_frames, series_base, series_f
                      + (f" ({html.escape(d['separate_by']['feature'])}, "
                         f"{_fmt(d['separate_by']['separation_sigma'])} sigma apart)" if d['separate_by'].get('feature') else "")
                      + "</li>" for d in gap["indistinguishable"]) or "<li>none</li>"
+    detect_rows = [[d["name"]] + [
+        f"{_fmt(sd['end'], d['unit'])}: chi2 {_fmt(sd['chi2_at_end'])}, "
+        + (f"seen from {_fmt(sd['detectable_from'], d['unit'])}" if sd["detectable_from"] is not None else "not seen")
+        for sd in d["sides"]] + [""] * (2 - len(d["sides"])) + ["yes" if d["detectable"] else "NO"]
+        for d in gap.get("detectability", [])]
+    detect = _table(["effect", "design end (side 1)", "design end (side 2)", "detectable"], detect_rows)
+    thr = gap["detectability"][0]["threshold_chi2"] if gap.get("detectability") else float("nan")
     warn = "".join(f"<li>{html.escape(w)}</li>" for w in gap["warnings"] + gap["assumptions"]) or "<li>none</li>"
     hop = gap.get("hopper") or {}
     page = f"""<!doctype html><html><head><meta charset="utf-8"><title>Gap diagnosis</title>
@@ -143,6 +150,9 @@ td,th{{border:1px solid #bbb;padding:2px 6px;font-size:13px}}</style></head><bod
 <h2 id="fingerprints">Fingerprints (change of each feature at the fitted magnitude, in sigma)</h2>{fingerprint}
 <h2 id="shrink">Before and after</h2>{''.join(parts)}
 <h2 id="indistinguishable">Indistinguishable effects</h2><ul>{indist}</ul>
+<h2 id="detectability">What this test can detect</h2><p>chi2 of the gap each effect alone would make,
+against these data's uncertainties; detectable from the magnitude where it reaches {_fmt(thr)}
+(what noise alone exceeds once in a thousand).</p>{detect}
 <h2 id="hopper">Hopper calibration</h2><p>{html.escape(str(hop.get('statement', hop)))}</p>
 <h2 id="warnings">Warnings and assumptions</h2><ul>{warn}</ul>
 <p>Runs: {gap['runs']['count']} simulated anchor runs ({gap['runs']['new']} new this time), {_fmt(gap['runs']['wall_s'], 's')} of simulation in all.</p>

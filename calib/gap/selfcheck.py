@@ -1,13 +1,18 @@
 """``calib gap selfcheck``: the diagnosis run blind on data whose effect is known.
 
-For each case (drawn from ``--seed``: the same seed gives the same cases): an effect of the
-library and a magnitude between 50 % and 100 % of the way from the baseline to the far end of its
-design range (on either side of the baseline when it has two); The card is the given one with only the particle classes the test's layers use (the micro test:
+First the fingerprint runs, and a screen (:func:`screen`): the sides of effects whose weakest
+case would not stand out of the bed's scatter at all (chi2 below what noise alone exceeds once in
+a thousand) are not drawn with ``draw="detectable"`` (the default; "all" draws them too), and
+are listed in the output. For each case (drawn from ``--seed``: the same seed gives the same
+cases): an effect and a magnitude between 50 % and 100 % of the way from the baseline to the far
+end of its design range (on either side of the baseline when it has two); the card is the given one with only the particle classes the test's layers use (the micro test:
 the seed card's coarse class), so the time step follows those grains. The diagnosis uses
 ``sim_seeds`` (3) bed seeds for its baseline and for every fingerprint (averaged). "Measured"
 data = ``repeats`` (5, as the seed's tests) simulated runs with the effect on, each on its own bed
 (seeds 1000 + 10 case + repeat, never the diagnosis' own seeds 0, 1, 2), with white measurement
-noise of ``noise_rel`` x the run's largest force added to every 200 Hz sample; a held-out condition
+noise of ``noise_rel`` x the run's largest force added to every 200 Hz sample, and a surface
+scan after the pass (the run's trench depth and mound height, m, with white noise of ``scan_sd_m``,
+0.5 mm by default; None: forces only); a held-out condition
 (the same test at ``holdout_depth`` x its depth) made the same way on the same beds.
 The diagnosis gets the baseline card only and the fitting condition's data, ranks the effects,
 fits the first one's magnitude, and the gap it closes is measured on the held-out condition by a
@@ -37,8 +42,13 @@ from dem.util.files import write_json
 from dem.trials.replay import anchor_config_for
 
 
-def draw_case(effects, card: dict, rng: np.random.Generator) -> tuple:
-    """(effect, magnitude) of one case (module docstring)."""
+def draw_case(effects, card: dict, rng: np.random.Generator, allowed: dict | None = None) -> tuple:
+    """(effect, magnitude) of one case (module docstring). ``allowed``: effect name -> the far
+    design ends a case may lie towards (the detectable sides); None: every side of every effect."""
+    if allowed is not None:
+        effects = [e for e in effects if allowed.get(e.name)]
+        if not effects:
+            raise ValueError("no effect of the library is detectable on this test: nothing to draw")
     e = effects[int(rng.integers(len(effects)))]
     design = e.design(card)
     if e.discrete:
@@ -47,11 +57,43 @@ def draw_case(effects, card: dict, rng: np.random.Generator) -> tuple:
     below = [d for d in ends if d < e.baseline]
     above = [d for d in ends if d > e.baseline]
     ends = ([min(below)] if below else []) + ([max(above)] if above else [])   # far end per side
+    if allowed is not None:
+        ends = [d for d in ends if d in allowed[e.name]]
     end = ends[int(rng.integers(len(ends)))]
     u = float(rng.uniform(0.5, 1.0))
     if e.scale == "log":
         return e, float(math.exp(math.log(e.baseline) + u * (math.log(end) - math.log(e.baseline))))
     return e, float(e.baseline + u * (end - e.baseline))
+
+
+def screen(diag, results: dict, repeats: int) -> tuple[dict, list]:
+    """Which sides of which effects the test can show at all: a side is drawable when the
+    effect's fingerprint half-way to the design end (the weakest case :func:`draw_case` makes)
+    reaches :func:`calib.gap.model.detection_threshold`, with the uncertainty a diagnosis of
+    ``repeats`` measured repeats would have (the simulation's own pooled scatter standing in for
+    the measured one). Returns (effect name -> drawable ends, one row per side)."""
+    from calib.gap import model
+    from calib.gap.features import FORCE_FEATURES
+    names = [f.name for f in FORCE_FEATURES] + ["trench_depth_m", "mound_height_m"]
+    groups = [[results[s.key()]["features"] for s in diag.base]] + \
+        [[results[s.key()]["features"] for s in seeds] for v in diag.designs.values() for seeds in v]
+    base = model.stats(groups[0], names)[0]
+    rel, _ = model.pooled_relative_sd(groups, names)
+    feats = [n for n in names if math.isfinite(base[n]) and math.isfinite(rel[n])]
+    sd = {n: rel[n] * abs(base[n]) for n in feats}
+    sigma, _, _ = model.sigmas({n: base[n] for n in feats}, sd, repeats, sd, diag.fp_seeds, base)
+    corr = model.pooled_correlation(groups, feats)
+    thr = model.detection_threshold(len(feats))
+    allowed, rows = {}, []
+    for r in diag.responses(results):
+        for end in model.side_ends(r):
+            m = end if r.effect.discrete else model.toward(r, end, 0.5)
+            c = model.fingerprint_chi2(r, m, sigma, feats, corr)
+            rows.append({"effect": r.effect.name, "end": end, "weakest_drawn": m, "chi2": c,
+                         "threshold_chi2": thr, "drawable": c >= thr})
+            if c >= thr:
+                allowed.setdefault(r.effect.name, []).append(end)
+    return allowed, rows
 
 
 def noisy_frame(series: dict, noise_rel: float, rng: np.random.Generator) -> pd.DataFrame:
@@ -80,16 +122,35 @@ def card_for_test(card, test):
     return card_from_dict(d)
 
 
+def with_scan(features: dict, run_features: dict, scan_sd_m: float, rng: np.random.Generator) -> dict:
+    """The measured features plus the surface ones of the run (trench depth, mound height, m),
+    each with white scan noise of ``scan_sd_m``."""
+    out = dict(features)
+    for n in ("trench_depth_m", "mound_height_m"):
+        out[n] = float(run_features[n] + scan_sd_m * rng.standard_normal())
+    return out
+
+
 def run_selfcheck(cases: int, seed: int, out_dir: str, test, card, effects, storage=None,
                   repeats: int = 5, noise_rel: float = 0.03, holdout_depth: float = 0.6,
-                  sim_seeds: int = 3, jobs: int = 1, threads: int = 1, progress: bool = True) -> dict:
+                  sim_seeds: int = 3, jobs: int = 1, threads: int = 1, progress: bool = True,
+                  draw: str = "detectable", scan_sd_m: float | None = 5e-4) -> dict:
+    """``draw``: "detectable" (cases only on the sides of effects that :func:`screen` finds the
+    test can show) or "all"; ``scan_sd_m``: the "measured" data include a surface scan with this
+    height noise (m), None: forces only."""
+    if draw not in ("detectable", "all"):
+        raise ValueError(f"draw must be 'detectable' or 'all', got {draw!r}")
     t0 = time.perf_counter()
     card = card_for_test(card, test)
     holdout_test = test.with_motion(depth_m=holdout_depth * test.motion["depth_m"])
     diag = dg.Diagnosis(card, test, effects, holdout_test, sim_seeds=sim_seeds, fingerprint_seeds=sim_seeds)
     usable = [e for e in diag.effects if e.name not in diag.skipped]
+    store = open_store(storage, out_dir)
+    fp = run_all(store, diag.fingerprint_setups(), jobs, threads, progress, "selfcheck fingerprints")
+    allowed, screened = screen(diag, fp, repeats)
     rng = np.random.default_rng(seed)
-    drawn = [draw_case(usable, card.data, rng) for _ in range(cases)]
+    drawn = [draw_case(usable, card.data, rng, allowed if draw == "detectable" else None)
+             for _ in range(cases)]
     measured_setups = []
     for i, (e, m) in enumerate(drawn):
         reps = [e.apply(RunSetup(card=card.data, test=test.data, seed=1000 + 10 * i + r), m)
@@ -97,7 +158,6 @@ def run_selfcheck(cases: int, seed: int, out_dir: str, test, card, effects, stor
         hold = [e.apply(RunSetup(card=card.data, test=holdout_test.data, seed=1000 + 10 * i + r), m)
                 for r in range(repeats)]
         measured_setups.append((reps, hold))
-    store = open_store(storage, out_dir)
     everything = diag.fingerprint_setups() + [s for reps, h in measured_setups for s in reps + h]
     results = run_all(store, everything, jobs, threads, progress, "selfcheck runs")
     bounds, hbounds = phase_bounds(anchor_config_for(test)), phase_bounds(anchor_config_for(holdout_test))
@@ -108,9 +168,13 @@ def run_selfcheck(cases: int, seed: int, out_dir: str, test, card, effects, stor
         frames = [noisy_frame(results[s.key()]["series"], noise_rel, nrng) for s in reps]
         meas = [force_features(f, bounds) for f in frames]
         hmeas = [force_features(noisy_frame(results[s.key()]["series"], noise_rel, nrng), hbounds) for s in hold]
+        if scan_sd_m is not None:
+            srng = np.random.default_rng([seed, i, 1])
+            meas = [with_scan(d, results[s.key()]["features"], scan_sd_m, srng) for d, s in zip(meas, reps)]
+            hmeas = [with_scan(d, results[s.key()]["features"], scan_sd_m, srng) for d, s in zip(hmeas, hold)]
         noise_sd = sensor_noise(frames, bounds, cfg)          # as the diagnosis of real data does
         case_results = dg.with_matched_noise(results, diag.fingerprint_setups(), noise_sd)
-        analyses.append(dg.analyse(diag, case_results, meas, False, hmeas))
+        analyses.append(dg.analyse(diag, case_results, meas, scan_sd_m is not None, hmeas))
         matched.append((noise_sd, case_results))
     verify = [s for a in analyses for s in dg.verification_setups(diag, a, pair=False)]
     results.update(run_all(store, verify, jobs, threads, progress, "selfcheck verification"))
@@ -122,6 +186,7 @@ def run_selfcheck(cases: int, seed: int, out_dir: str, test, card, effects, stor
                                                                  mine, noise_sd)}
         sh = dg.shrink(diag, a, case_results, pair=False)["first"]
         tied = [d["effects"][1] for d in a["indistinguishable"]]
+        seen = next((d["detectable"] for d in a["detectability"] if d["name"] == e.name), None)
         verdict = ("right" if first["name"] == e.name else "wrong") + \
             (f", flagged indistinguishable from {', '.join(tied)}" if tied else "")
         rows.append({"true_effect": e.name, "true_magnitude": m, "first_ranked": first["name"],
@@ -129,6 +194,7 @@ def run_selfcheck(cases: int, seed: int, out_dir: str, test, card, effects, stor
                      "magnitude_error": _magnitude_error(e, m, first["magnitude"]) if first["name"] == e.name else None,
                      "score": first["score"], "margin_chi2": a["ranked"]["margin_chi2"],
                      "indistinguishable_from": tied, "verdict": verdict,
+                     "true_effect_detectable": seen, "gap_chi2": a["ranked"]["chi2_baseline"],
                      "fit_gap_closed": sh["fit_gap_closed"], "holdout_gap_closed": sh.get("holdout_gap_closed"),
                      "ranking": [f["name"] for f in a["effects"]]})
     names = [e.name for e in usable]
@@ -139,6 +205,8 @@ def run_selfcheck(cases: int, seed: int, out_dir: str, test, card, effects, stor
     closed = [r["holdout_gap_closed"] for r in rows if r["holdout_gap_closed"] is not None]
     out = {"schema": "calib-gap-selfcheck-1", "seed": seed, "test": test.name, "holdout_test": holdout_test.name,
            "card": card.name, "repeats": repeats, "noise_rel": noise_rel, "effects": names,
+           "draw": draw, "scan_sd_m": scan_sd_m, "screen": screened,
+           "drawable_effects": sorted(allowed),
            "skipped_effects": diag.skipped, "cases": rows,
            "accuracy": len(right) / len(rows) if rows else None,
            "accuracy_unflagged": (sum(1 for r in unflagged if r["true_effect"] == r["first_ranked"]) /

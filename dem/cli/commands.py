@@ -175,7 +175,7 @@ def _add_fill(sub):
     p.add_argument("--card", default=None, help="material card JSON (default: the seed's Table 1)")
     p.add_argument("--scale", default="quick", help="paper (50 x 25 x 10 cm, 100,000 particles) or quick (16 x 8 cm section, 5,000)")
     p.add_argument("--test", default=None, metavar="TEST",
-                   help="test spec JSON or built-in name (paper, quick, micro): its bin and layers "
+                   help="test spec JSON or built-in name (paper, quick, micro, micro_wide): its bin and layers "
                         "instead of --scale's (dem/io/test_spec.py)")
     _seed_threads(p)
     p.add_argument("--vtk-every", type=float, default=None, metavar="S",
@@ -218,7 +218,7 @@ def _add_anchor(sub):
     p.add_argument("--bed", default=None, help="bed from dem fill (default: fill one at --scale into OUT/bed.npz)")
     p.add_argument("--scale", default="quick", help="paper or quick (motion and, without --bed, the fill)")
     p.add_argument("--test", default=None, metavar="TEST",
-                   help="test spec JSON or built-in name (paper, quick, micro): bin, tool, "
+                   help="test spec JSON or built-in name (paper, quick, micro, micro_wide): bin, tool, "
                         "orientation and motion of a measured test, instead of --scale's "
                         "(dem/io/test_spec.py); the speed flags still override its speeds")
     p.add_argument("--orientation", type=float, default=None, help="tool rotation about +y (deg, in [-45, 45]); + tilts the top towards the drag (default 0)")

@@ -26,8 +26,10 @@ another, as the seed's bin); :mod:`dem.trials.replay` turns a spec into the fill
 
 Built-in specs: ``paper`` (the seed's bin and motion: 50 x 25 cm, 4 layers, insert 5 cm, drag
 20 cm), ``quick`` (a 16 x 8 cm section with a tenth of the particles per area, 3 cm, 8 cm at
-0.2 m/s) and ``micro`` (a 12 x 8 cm bin of about 940 coarse grains (2.5-5 mm radii) ~5.5 cm
-deep; 3 cm, 6 cm at 0.2 m/s; the gap diagnosis' self-check). ``paper`` and ``quick`` reproduce the fills and
+0.2 m/s), ``micro`` (a 12 x 8 cm bin of about 940 coarse grains (2.5-5 mm radii) ~5.5 cm
+deep; 3 cm, 6 cm at 0.2 m/s; fast tests) and ``micro_wide`` (the same 12 cm wide, ~1,400
+grains: 3.2 cm between the outer rods and the side walls instead of 1.2; the gap diagnosis'
+self-check). ``paper`` and ``quick`` reproduce the fills and
 motions of ``--scale paper`` and ``--scale quick`` exactly.
 """
 from __future__ import annotations
@@ -74,6 +76,8 @@ BUILT_IN = {
                          "insert_speed_m_s": 0.2, "drag_speed_m_s": 0.2, "retract_speed_m_s": 0.2},
               "layers": [{"class": "coarse", "thickness_m": 0.04}]},
 }
+BUILT_IN["micro_wide"] = {**copy.deepcopy(BUILT_IN["micro"]), "name": "micro_wide"}
+BUILT_IN["micro_wide"]["bin_m"]["width"] = 0.12
 
 
 def _err(where: str, msg: str) -> ValueError:

@@ -76,6 +76,13 @@ def test_gap_json_has_the_issue_fields_and_finds_the_effect(gap_dir):
     assert all(abs(r["z_before"]) < 1e3 for r in first["holdout"])      # sigma floors hold
     assert "pair" in gap["shrink"]
     assert isinstance(gap["indistinguishable"], list)
+    det = {d["name"]: d for d in gap["detectability"]}
+    assert set(det) == {e["name"] for e in ranked}
+    for d in det.values():     # one side each (both effects add to the card's value)
+        assert len(d["sides"]) == 1 and d["threshold_chi2"] > 0
+        s = d["sides"][0]
+        assert d["detectable"] == (s["detectable_from"] is not None)
+        assert s["chi2_at_end"] < d["threshold_chi2"] or d["detectable"]
     assert gap["hopper"]["checked"] is False           # no targets, and a tool effect leaves the hopper alone
     assert any("no hopper targets" in w for w in gap["warnings"])
     assert gap["runs"]["count"] >= 9
@@ -98,7 +105,7 @@ def test_report_opens_in_a_browser(gap_dir):
     browser = chromium("gap report browser test")
     page = (tmp / "out" / "index.html").read_text()
     for section in ("Measured and simulated forces", "Residuals", "Ranking", "Fingerprints",
-                    "Before and after", "Indistinguishable", "Hopper calibration"):
+                    "Before and after", "Indistinguishable", "What this test can detect", "Hopper calibration"):
         assert section in page
     for ref in re.findall(r'src="([^"]+)"', page):
         assert "://" not in ref and (tmp / "out" / ref).exists()

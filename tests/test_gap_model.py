@@ -129,6 +129,20 @@ def test_selfcheck_draws_only_what_is_allowed_and_repeats_itself():
         draw_case([ea, eb], {}, rng, {})
 
 
+def test_excess_closed_discounts_the_noise_floor():
+    from calib.gap.diagnose import excess_closed, shrink_rows
+    feats = ["a", "b"]
+    measured, sigma = {"a": 3.0, "b": -3.0}, {"a": 1.0, "b": 1.0}
+    # after: a residual of exactly one sigma per feature, what noise alone leaves: all of the
+    # excess is closed although the plain share is 1 - 1/3
+    rows, plain = shrink_rows(measured, sigma, {"a": 0.0, "b": 0.0}, {"a": 2.0, "b": -2.0}, feats)
+    assert plain == pytest.approx(2 / 3) and excess_closed(rows) == pytest.approx(1.0)
+    rows, _ = shrink_rows(measured, sigma, {"a": 0.0, "b": 0.0}, {"a": 0.0, "b": 0.0}, feats)
+    assert excess_closed(rows) == pytest.approx(0.0)              # nothing changed
+    rows, _ = shrink_rows({"a": 0.5, "b": 0.5}, sigma, {"a": 0.0, "b": 0.0}, {"a": 0.5, "b": 0.5}, feats)
+    assert excess_closed(rows) is None                            # the gap was within the noise
+
+
 def test_log_effect_interpolates_in_log_magnitude():
     e = Effect("S", "x", "s", 1.0, lambda s, m: s, lambda c: (0.5, 2.0), lambda c: (0.5, 2.0), scale="log")
     r = model.Response(e, [(1.0, {"a": 0.0}), (0.5, {"a": -1.0}), (2.0, {"a": 1.0})])

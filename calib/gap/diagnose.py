@@ -80,6 +80,20 @@ def feature_table(measured, sd_used, base, feats) -> list[dict]:
     return rows
 
 
+def excess_closed(rows: list[dict]) -> float | None:
+    """Share of the gap beyond the noise that is closed: 1 - sqrt(max(ms_after - 1, 0) /
+    (ms_before - 1)), ms = mean z^2 over the features (1 is what noise alone gives when sigma is
+    right, so a perfect model cannot take ms below ~1 and :func:`shrink_rows`' share cannot
+    reach 100 % on a gap of a few sigma). None when the gap before is within the noise."""
+    if not rows:
+        return None
+    msb = float(np.mean([r["z_before"] ** 2 for r in rows]))
+    msa = float(np.mean([r["z_after"] ** 2 for r in rows]))
+    if not (math.isfinite(msb) and math.isfinite(msa)) or msb <= 1.0:
+        return None
+    return 1.0 - math.sqrt(max(msa - 1.0, 0.0) / (msb - 1.0))
+
+
 def shrink_rows(measured, sigma, before, after, feats) -> tuple[list[dict], float]:
     """Per feature the gap (measured - simulated) before and after, and the share closed:
     1 - rms(z after) / rms(z before) (z = gap / sigma)."""
@@ -246,6 +260,7 @@ def shrink(diag: Diagnosis, analysis: dict, results: dict, pair: bool = True) ->
         after = _mean_features(results, [diag.at(names, mags, seed=k) for k in seeds])
         rows, closed = shrink_rows(measured, sigma, base, after, feats)
         item = {"effects": names, "magnitudes": mags, "fit": rows, "fit_gap_closed": closed,
+                "fit_excess_closed": excess_closed(rows),
                 "predicted_fit_gap_closed": shrink_rows(
                     measured, sigma, analysis["base"],
                     (analysis["pair"]["prediction"] if label == "pair" else first["prediction"]), feats)[1]}
@@ -259,7 +274,7 @@ def shrink(diag: Diagnosis, analysis: dict, results: dict, pair: bool = True) ->
                                       diag.fp_seeds, hbase)
             hafter = _mean_features(results, [diag.at(names, mags, diag.holdout_test, k) for k in seeds])
             hrows, hclosed = shrink_rows(hm, hsig, hbase, hafter, hfeats)
-            item.update(holdout=hrows, holdout_gap_closed=hclosed)
+            item.update(holdout=hrows, holdout_gap_closed=hclosed, holdout_excess_closed=excess_closed(hrows))
         out[label] = item
     return out
 

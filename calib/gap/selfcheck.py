@@ -20,7 +20,8 @@ run at that magnitude.
 
 Output ``DIR/selfcheck.json``: ``cases`` (true effect and magnitude, first ranked, recovered
 magnitude, held-out gap closed, indistinguishable flags), the confusion matrix, ``accuracy``
-(share of cases whose first-ranked effect is the true one), the mean held-out gap closed.
+(share of cases whose first-ranked effect is the true one), the mean held-out gap closed (and
+the mean share of the held-out gap beyond the noise closed, :func:`calib.gap.diagnose.excess_closed`).
 """
 from __future__ import annotations
 
@@ -196,6 +197,8 @@ def run_selfcheck(cases: int, seed: int, out_dir: str, test, card, effects, stor
                      "indistinguishable_from": tied, "verdict": verdict,
                      "true_effect_detectable": seen, "gap_chi2": a["ranked"]["chi2_baseline"],
                      "fit_gap_closed": sh["fit_gap_closed"], "holdout_gap_closed": sh.get("holdout_gap_closed"),
+                     "fit_excess_closed": sh["fit_excess_closed"],
+                     "holdout_excess_closed": sh.get("holdout_excess_closed"),
                      "ranking": [f["name"] for f in a["effects"]]})
     names = [e.name for e in usable]
     confusion = {t: {p: sum(1 for r in rows if r["true_effect"] == t and r["first_ranked"] == p) for p in names}
@@ -203,6 +206,7 @@ def run_selfcheck(cases: int, seed: int, out_dir: str, test, card, effects, stor
     right = [r for r in rows if r["true_effect"] == r["first_ranked"]]
     unflagged = [r for r in rows if not r["indistinguishable_from"]]
     closed = [r["holdout_gap_closed"] for r in rows if r["holdout_gap_closed"] is not None]
+    excess = [r["holdout_excess_closed"] for r in rows if r["holdout_excess_closed"] is not None]
     out = {"schema": "calib-gap-selfcheck-1", "seed": seed, "test": test.name, "holdout_test": holdout_test.name,
            "card": card.name, "repeats": repeats, "noise_rel": noise_rel, "effects": names,
            "draw": draw, "scan_sd_m": scan_sd_m, "screen": screened,
@@ -216,6 +220,8 @@ def run_selfcheck(cases: int, seed: int, out_dir: str, test, card, effects, stor
                                           (r["true_effect"] == r["first_ranked"] or
                                            r["true_effect"] in r["indistinguishable_from"])),
            "mean_holdout_gap_closed": float(np.mean(closed)) if closed else None,
+           "mean_holdout_excess_closed": float(np.mean(excess)) if excess else None,
+           "holdout_gap_within_noise": sum(1 for r in rows if r["holdout_excess_closed"] is None),
            "median_magnitude_error": float(np.median([r["magnitude_error"] for r in right])) if right else None,
            "confusion": confusion,
            "runs": {"count": len({s.key() for s in everything + verify}),

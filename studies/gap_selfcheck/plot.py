@@ -1,5 +1,6 @@
-"""Figures of a ``calib gap selfcheck`` result: confusion matrix, recovered vs true magnitude,
-held-out gap closed per case.
+"""Figures and tables of a ``calib gap selfcheck`` result: confusion matrix, recovered vs true
+magnitude, held-out gap closed per case (``selfcheck.png``); the screen of drawable effects and
+the cases as markdown tables (``tables.md``).
 
     python studies/gap_selfcheck/plot.py --result DIR/selfcheck.json --out studies/gap_selfcheck
 """
@@ -14,6 +15,35 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+
+
+def _g(v) -> str:
+    return "-" if v is None else f"{v:.3g}"
+
+
+def tables(d: dict) -> str:
+    """Markdown: the screen (one row per effect side) and the cases (one row each)."""
+    out = []
+    if d.get("screen"):
+        out += ["| effect | design end | weakest drawn magnitude | chi2 there | threshold | drawn |",
+                "|---|---|---|---|---|---|"]
+        out += [f"| {r['effect']} | {_g(r['end'])} | {_g(r['weakest_drawn'])} | {r['chi2']:.1f} | "
+                f"{r['threshold_chi2']:.1f} | {'yes' if r['drawable'] else 'no'} |" for r in d["screen"]]
+        out.append("")
+    out += ["| case | true effect | true magnitude | first ranked | recovered | right | flagged (truth) "
+            "| gap chi2 | fit gap closed (%) | held-out closed (%) | held-out excess closed (%) |",
+            "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for i, c in enumerate(d["cases"]):
+        right = c["first_ranked"] == c["true_effect"]
+        tied = c["indistinguishable_from"]
+        flag = (f"{len(tied)} ({'truth in' if right or c['true_effect'] in tied else 'truth NOT in'})"
+                if tied else "0")
+        pct = (lambda v: "-" if v is None else f"{100 * v:.0f}")
+        out.append(f"| {i} | {c['true_effect']} | {_g(c['true_magnitude'])} | {c['first_ranked']} | "
+                   f"{_g(c['recovered_magnitude'])} | {'yes' if right else 'no'} | {flag} | "
+                   f"{_g(c.get('gap_chi2'))} | {pct(c['fit_gap_closed'])} | {pct(c['holdout_gap_closed'])} | "
+                   f"{pct(c.get('holdout_excess_closed'))} |")
+    return "\n".join(out) + "\n"
 
 
 def main(argv=None) -> int:
@@ -53,6 +83,8 @@ def main(argv=None) -> int:
     fig.tight_layout()
     os.makedirs(a.out, exist_ok=True)
     fig.savefig(os.path.join(a.out, "selfcheck.png"), dpi=100)
+    from dem.util.files import write_text
+    write_text(os.path.join(a.out, "tables.md"), tables(d))
     return 0
 
 

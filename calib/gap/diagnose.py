@@ -137,18 +137,26 @@ class Diagnosis:
 
     def responses(self, results) -> list:
         """Each effect's response: features averaged over the fingerprint seeds, at the
-        baseline (the same seeds' baseline runs) and at each design magnitude."""
+        baseline (the same seeds' baseline runs) and at each design magnitude, with the variance
+        of each mean paired change (effect run minus baseline run on the same seed) when two or
+        more seeds give one."""
         from calib.gap.model import stats
         names = list(results[self.base[0].key()]["features"])
-        base = stats([results[b.key()]["features"] for b in self.base[:self.fp_seeds]], names)[0]
+        base_runs = [results[b.key()]["features"] for b in self.base[:self.fp_seeds]]
+        base = stats(base_runs, names)[0]
         out = []
         for e in self.effects:
             if e.name in self.skipped:
                 continue
-            pts = [(e.baseline, base)]
+            pts, noise = [(e.baseline, base)], {}
             for m, seeds in zip(e.design(self.card.data), self.designs[e.name]):
-                pts.append((m, stats([results[s.key()]["features"] for s in seeds], names)[0]))
-            out.append(model.Response(e, pts))
+                runs = [results[s.key()]["features"] for s in seeds]
+                pts.append((m, stats(runs, names)[0]))
+                if len(runs) > 1:
+                    diffs = [{n: r[n] - b[n] for n in names} for r, b in zip(runs, base_runs)]
+                    sd = stats(diffs, names)[1]
+                    noise[float(m)] = {n: sd[n] ** 2 / len(runs) for n in names}
+            out.append(model.Response(e, pts, noise))
         return out
 
     def at(self, names, magnitudes, test=None, seed: int = 0) -> RunSetup:

@@ -102,10 +102,14 @@ def sigmas(measured: dict, sd_meas: dict, n_meas: int, sd_sim: dict, n_pred: int
 class Response:
     """An effect's fingerprint: features at the baseline and design magnitudes (same seed)."""
 
-    def __init__(self, effect, points: list[tuple[float, dict]]):
+    def __init__(self, effect, points: list[tuple[float, dict]], noise: dict | None = None):
+        """``noise``: design magnitude -> {feature: variance of the mean paired change}, from the
+        per-seed changes (run with the effect minus the baseline run on the same seed) when a
+        fingerprint averages two or more seeds; None: unknown."""
         self.effect = effect
         self.points = sorted(points, key=lambda p: p[0])
         self.m = np.array([p[0] for p in self.points], float)
+        self.noise = noise or {}
 
     def _coord(self, m):
         return np.log(m) if self.effect.scale == "log" else m
@@ -125,6 +129,16 @@ class Response:
         if not np.isfinite(y).all():
             return float("nan")
         return float(np.interp(self._coord(m), self._coord(self.m), y))
+
+    def delta_var(self, m: float, feature: str) -> float:
+        """Variance of :meth:`delta` at m from the fingerprint's own seed noise (interpolation
+        weights squared; the baseline point has none); NaN when unknown."""
+        x, xs = self._coord(m), self._coord(self.m)
+        v = np.array([0.0 if mk == self.effect.baseline else
+                      self.noise.get(float(mk), {}).get(feature, float("nan")) for mk in self.m], float)
+        k = int(np.clip(np.searchsorted(xs, x), 1, len(xs) - 1))
+        w = float(np.clip((x - xs[k - 1]) / (xs[k] - xs[k - 1]), 0.0, 1.0)) if xs[k] > xs[k - 1] else 1.0
+        return float((1 - w) ** 2 * v[k - 1] + w ** 2 * v[k])
 
     def candidates(self) -> np.ndarray:
         if self.effect.discrete:
@@ -175,10 +189,21 @@ def detection_threshold(n_features: int) -> float:
     return float(chi2_dist.ppf(1.0 - DETECT_P, max(int(n_features), 1)))
 
 
-def fingerprint_chi2(resp: "Response", m: float, sigma: dict, feats: list[str], corr=None) -> float:
-    """chi2 of the gap the effect alone makes at magnitude m (its interpolated fingerprint
-    against the diagnosis' uncertainties): how clearly the test shows it."""
-    return chi2({f: resp.delta(m, f) for f in feats}, sigma, feats, corr)
+def fingerprint_chi2(resp: "Response", m: float, sigma: dict, feats: list[str], corr=None) -> tuple[float, float]:
+    """(chi2, noise part) of the gap the effect alone makes at magnitude m (its interpolated
+    fingerprint against the diagnosis' uncertainties): how clearly the test shows it. A
+    fingerprint averaged over a few seeds carries their noise, which adds tr(W V) to the chi2 on
+    average (W the chi2's weight matrix, V the fingerprint's noise variances): that expected
+    noise part is subtracted (and returned), so that chance does not make an effect look
+    visible; with one fingerprint seed V is unknown and nothing is subtracted."""
+    raw = chi2({f: resp.delta(m, f) for f in feats}, sigma, feats, corr)
+    var = np.array([resp.delta_var(m, f) for f in feats], float)
+    if not np.isfinite(var).all():
+        return raw, 0.0
+    s = np.array([sigma[f] for f in feats], float)
+    w_diag = (np.diag(np.linalg.inv(corr)) if corr is not None else np.ones(len(feats))) / s ** 2
+    noise = float(w_diag @ var)
+    return raw - noise, noise
 
 
 def side_ends(resp: "Response") -> list[float]:
@@ -198,16 +223,18 @@ def toward(resp: "Response", end: float, u: float) -> float:
 
 def detectability(resp: "Response", sigma: dict, feats: list[str], corr=None) -> dict:
     """Whether the test (with the given uncertainties) can see the effect at all: per side of
-    the baseline, chi2 of the effect's fingerprint at the design range's end and the smallest
-    magnitude from which it reaches :func:`detection_threshold` (None: nowhere in the design
-    range). An effect that is not detectable cannot be told from noise, whatever the ranking."""
+    the baseline, chi2 of the effect's fingerprint at the design range's end (its expected
+    seed-noise part removed, :func:`fingerprint_chi2`) and the smallest magnitude from which it
+    reaches :func:`detection_threshold` (None: nowhere in the design range). An effect that is
+    not detectable cannot be told from noise, whatever the ranking."""
     thr = detection_threshold(len(feats))
     sides = []
     for end in side_ends(resp):
         grid = [end] if resp.effect.discrete else [toward(resp, end, u) for u in np.linspace(0, 1, 41)[1:]]
         c = [fingerprint_chi2(resp, m, sigma, feats, corr) for m in grid]
-        hit = next((m for m, ci in zip(grid, c) if ci >= thr), None)
-        sides.append({"end": end, "chi2_at_end": c[-1], "detectable_from": hit})
+        hit = next((m for m, ci in zip(grid, c) if ci[0] >= thr), None)
+        sides.append({"end": end, "chi2_at_end": c[-1][0], "noise_chi2_removed": c[-1][1],
+                      "detectable_from": hit})
     return {"name": resp.effect.name, "unit": resp.effect.unit, "threshold_chi2": thr,
             "p_noise": DETECT_P, "sides": sides,
             "detectable": any(s["detectable_from"] is not None for s in sides)}

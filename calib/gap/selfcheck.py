@@ -72,7 +72,11 @@ def screen(diag, results: dict, repeats: int) -> tuple[dict, list]:
     effect's fingerprint half-way to the design end (the weakest case :func:`draw_case` makes)
     reaches :func:`calib.gap.model.detection_threshold`, with the uncertainty a diagnosis of
     ``repeats`` measured repeats would have (the simulation's own pooled scatter standing in for
-    the measured one). Returns (effect name -> drawable ends, one row per side)."""
+    the measured one). The screen takes the fingerprint as measured, its seed noise included
+    (``chi2``; ``chi2_debiased`` has the expected noise part removed, as ``calib gap``'s
+    ``detectability``): it errs towards drawing an effect, and a case on an effect that is in
+    truth invisible is left to the diagnosis to flag. Returns (effect name -> drawable ends,
+    one row per side)."""
     from calib.gap import model
     from calib.gap.features import FORCE_FEATURES
     names = [f.name for f in FORCE_FEATURES] + ["trench_depth_m", "mound_height_m"]
@@ -89,8 +93,10 @@ def screen(diag, results: dict, repeats: int) -> tuple[dict, list]:
     for r in diag.responses(results):
         for end in model.side_ends(r):
             m = end if r.effect.discrete else model.toward(r, end, 0.5)
-            c = model.fingerprint_chi2(r, m, sigma, feats, corr)
+            debiased, noise = model.fingerprint_chi2(r, m, sigma, feats, corr)
+            c = debiased + noise
             rows.append({"effect": r.effect.name, "end": end, "weakest_drawn": m, "chi2": c,
+                         "noise_chi2": noise, "chi2_debiased": debiased,
                          "threshold_chi2": thr, "drawable": c >= thr})
             if c >= thr:
                 allowed.setdefault(r.effect.name, []).append(end)

@@ -25,9 +25,10 @@ def tables(d: dict) -> str:
     """Markdown: the screen (one row per effect side) and the cases (one row each)."""
     out = []
     if d.get("screen"):
-        out += ["| effect | design end | weakest drawn magnitude | chi2 there | threshold | drawn |",
-                "|---|---|---|---|---|---|"]
+        out += ["| effect | design end | weakest drawn magnitude | chi2 there | of which seed noise (expected) "
+                "| chi2 without it | threshold | drawn |", "|---|---|---|---|---|---|---|---|"]
         out += [f"| {r['effect']} | {_g(r['end'])} | {_g(r['weakest_drawn'])} | {r['chi2']:.1f} | "
+                f"{r.get('noise_chi2', float('nan')):.1f} | {r.get('chi2_debiased', float('nan')):.1f} | "
                 f"{r['threshold_chi2']:.1f} | {'yes' if r['drawable'] else 'no'} |" for r in d["screen"]]
         out.append("")
     out += ["| case | true effect | true magnitude | first ranked | recovered | right | flagged (truth) "

@@ -70,8 +70,9 @@ def main(argv=None) -> int:
     right = [c for c in cases if c["first_ranked"] == c["true_effect"]]
     errs = [c["magnitude_error"] for c in right]
     ax[1].bar(range(len(right)), errs, color="tab:green")
-    ax[1].set_xticks(range(len(right)), [f"{c['true_effect'][:12]}\n{c['true_magnitude']:.3g} -> "
-                                         f"{c['recovered_magnitude']:.3g}" for c in right], fontsize=7)
+    ax[1].set_xticks(range(len(right)), [f"{c['true_effect'][:10]} {c['true_magnitude']:.3g} -> "
+                                         f"{c['recovered_magnitude']:.3g}" for c in right],
+                     rotation=60, ha="right", fontsize=7)
     ax[1].set_ylabel("|recovered - true| / |true - baseline|")
     ax[1].set_title("magnitude error (cases ranked right; 0 = exact, 1 = no effect)")
     closed = [c["holdout_gap_closed"] if c["holdout_gap_closed"] is not None else np.nan for c in cases]

@@ -95,6 +95,9 @@ def test_cli_errors_are_one_line_and_leave_nothing(tmp_path):
         (["--test", "micro", "--out", str(tmp_path / "o5")], "needs --measured"),
         (["selfcheck", "--cases", "0", "--out", str(tmp_path / "o6")], "--cases must be >= 1"),
         (["selfcheck", "--scan-noise", "0.5", "--out", str(tmp_path / "o7")], "--scan-noise must be in [0, 0.01] m"),
+        (["selfcheck", "--holdout-drag-speed", "9", "--out", str(tmp_path / "o8")],
+         "--holdout-drag-speed must be in [0.25, 4]"),
+        (["selfcheck", "--holdout-depth", "1", "--out", str(tmp_path / "o9")], "would be the test itself"),
     ]
     for args, message in cases:
         r = _calib(args, tmp_path)

@@ -37,6 +37,12 @@ def add_arguments(p) -> None:
                    help="bed seeds each fingerprint is averaged over (<= --sim-seeds; selfcheck: all)")
     p.add_argument("--noise", type=float, default=0.03,
                    help="selfcheck: measurement noise, fraction of the largest force, in [0, 0.5]")
+    p.add_argument("--holdout-depth", type=float, default=0.6, metavar="F",
+                   help="selfcheck: the held-out condition's depth as a factor on the test's, in (0, 1.5] "
+                        "(default 0.6)")
+    p.add_argument("--holdout-drag-speed", type=float, default=1.0, metavar="F",
+                   help="selfcheck: the held-out condition's drag speed as a factor on the test's, in "
+                        "[0.25, 4] (default 1)")
     p.add_argument("--draw", choices=["detectable", "all"], default="detectable",
                    help="selfcheck: draw cases only on the effects (and sides) the test can show "
                         "at all (default), or on every effect")
@@ -64,6 +70,13 @@ def _check(a) -> None:
                         ("--jobs", a.jobs, 1), ("--threads", a.threads, 1)):
         if v < lo:
             raise MeasurementError(f"{name} must be >= {lo}, got {v}")
+    if not 0 < a.holdout_depth <= 1.5:
+        raise MeasurementError(f"--holdout-depth must be in (0, 1.5], got {a.holdout_depth}")
+    if not 0.25 <= a.holdout_drag_speed <= 4:
+        raise MeasurementError(f"--holdout-drag-speed must be in [0.25, 4], got {a.holdout_drag_speed}")
+    if a.mode == "selfcheck" and a.holdout_depth == 1 and a.holdout_drag_speed == 1:
+        raise MeasurementError("--holdout-depth and --holdout-drag-speed are both 1: the held-out "
+                               "condition would be the test itself")
     if not 0 <= a.scan_noise <= 0.01:
         raise MeasurementError(f"--scan-noise must be in [0, 0.01] m, got {a.scan_noise}")
     if not 0 <= a.noise <= 0.5:
@@ -109,7 +122,8 @@ def run(a) -> int:
         from calib.gap.selfcheck import run_selfcheck
         out = run_selfcheck(a.cases, a.seed, a.out, test, card, effects, a.storage, a.repeats, a.noise,
                             sim_seeds=a.sim_seeds, jobs=a.jobs, threads=a.threads,
-                            progress=not a.no_progress, draw=a.draw,
+                            progress=not a.no_progress, draw=a.draw, holdout_depth=a.holdout_depth,
+                            holdout_drag_speed=a.holdout_drag_speed,
                             scan_sd_m=None if a.no_surface else a.scan_noise)
         if a.json:
             print(json.dumps(out, indent=2))

@@ -13,7 +13,8 @@ data = ``repeats`` (5, as the seed's tests) simulated runs with the effect on, e
 noise of ``noise_rel`` x the run's largest force added to every 200 Hz sample, and a surface
 scan after the pass (the run's trench depth and mound height, m, with white noise of ``scan_sd_m``,
 0.5 mm by default; None: forces only); a held-out condition
-(the same test at ``holdout_depth`` x its depth) made the same way on the same beds.
+(the same test at ``holdout_depth`` x its depth, by default 0.6, and/or ``holdout_drag_speed`` x
+its drag speed) made the same way on the same beds.
 The diagnosis gets the baseline card only and the fitting condition's data, ranks the effects,
 fits the first one's magnitude, and the gap it closes is measured on the held-out condition by a
 run at that magnitude.
@@ -141,15 +142,23 @@ def with_scan(features: dict, run_features: dict, scan_sd_m: float, rng: np.rand
 def run_selfcheck(cases: int, seed: int, out_dir: str, test, card, effects, storage=None,
                   repeats: int = 5, noise_rel: float = 0.03, holdout_depth: float = 0.6,
                   sim_seeds: int = 3, jobs: int = 1, threads: int = 1, progress: bool = True,
-                  draw: str = "detectable", scan_sd_m: float | None = 5e-4) -> dict:
-    """``draw``: "detectable" (cases only on the sides of effects that :func:`screen` finds the
+                  draw: str = "detectable", scan_sd_m: float | None = 5e-4,
+                  holdout_drag_speed: float = 1.0) -> dict:
+    """``holdout_depth``, ``holdout_drag_speed``: factors on the test's depth and drag speed that
+    make the held-out condition. ``draw``: "detectable" (cases only on the sides of effects that :func:`screen` finds the
     test can show) or "all"; ``scan_sd_m``: the "measured" data include a surface scan with this
     height noise (m), None: forces only."""
     if draw not in ("detectable", "all"):
         raise ValueError(f"draw must be 'detectable' or 'all', got {draw!r}")
     t0 = time.perf_counter()
     card = card_for_test(card, test)
-    holdout_test = test.with_motion(depth_m=holdout_depth * test.motion["depth_m"])
+    motion = {"depth_m": holdout_depth * test.motion["depth_m"]} if holdout_depth != 1.0 else {}
+    if holdout_drag_speed != 1.0:
+        motion["drag_speed_m_s"] = holdout_drag_speed * test.motion["drag_speed_m_s"]
+    if not motion:
+        raise ValueError("the held-out condition must differ from the test: give a holdout depth or "
+                         "drag speed factor other than 1")
+    holdout_test = test.with_motion(**motion)
     diag = dg.Diagnosis(card, test, effects, holdout_test, sim_seeds=sim_seeds, fingerprint_seeds=sim_seeds)
     usable = [e for e in diag.effects if e.name not in diag.skipped]
     store = open_store(storage, out_dir)

@@ -139,6 +139,42 @@ def with_scan(features: dict, run_features: dict, scan_sd_m: float, rng: np.rand
     return out
 
 
+def holdout_condition(test, depth: float, drag_speed: float):
+    """The test at ``depth`` x its depth and ``drag_speed`` x its drag speed (factors; at least
+    one not 1)."""
+    motion = {"depth_m": depth * test.motion["depth_m"]} if depth != 1.0 else {}
+    if drag_speed != 1.0:
+        motion["drag_speed_m_s"] = drag_speed * test.motion["drag_speed_m_s"]
+    if not motion:
+        raise ValueError("the held-out condition must differ from the test: give a holdout depth or "
+                         "drag speed factor other than 1")
+    return test.with_motion(**motion)
+
+
+def summary(rows: list[dict], names: list[str]) -> dict:
+    """The self-check's figures over its cases: accuracy (all, unflagged), flags, held-out
+    shares closed, magnitude error, confusion matrix (true effect -> first ranked -> count)."""
+    right = [r for r in rows if r["true_effect"] == r["first_ranked"]]
+    unflagged = [r for r in rows if not r["indistinguishable_from"]]
+    closed = [r["holdout_gap_closed"] for r in rows if r["holdout_gap_closed"] is not None]
+    excess = [r["holdout_excess_closed"] for r in rows if r["holdout_excess_closed"] is not None]
+    return {
+        "accuracy": len(right) / len(rows) if rows else None,
+        "accuracy_unflagged": (sum(1 for r in unflagged if r["true_effect"] == r["first_ranked"]) /
+                               len(unflagged)) if unflagged else None,
+        "flagged_indistinguishable": len(rows) - len(unflagged),
+        "flagged_and_true_in_set": sum(1 for r in rows if r["indistinguishable_from"] and
+                                       (r["true_effect"] == r["first_ranked"] or
+                                        r["true_effect"] in r["indistinguishable_from"])),
+        "mean_holdout_gap_closed": float(np.mean(closed)) if closed else None,
+        "mean_holdout_excess_closed": float(np.mean(excess)) if excess else None,
+        "holdout_gap_within_noise": sum(1 for r in rows if r["holdout_excess_closed"] is None),
+        "median_magnitude_error": float(np.median([r["magnitude_error"] for r in right])) if right else None,
+        "confusion": {t: {p: sum(1 for r in rows if r["true_effect"] == t and r["first_ranked"] == p)
+                          for p in names} for t in names},
+    }
+
+
 def run_selfcheck(cases: int, seed: int, out_dir: str, test, card, effects, storage=None,
                   repeats: int = 5, noise_rel: float = 0.03, holdout_depth: float = 0.6,
                   sim_seeds: int = 3, jobs: int = 1, threads: int = 1, progress: bool = True,
@@ -152,13 +188,7 @@ def run_selfcheck(cases: int, seed: int, out_dir: str, test, card, effects, stor
         raise ValueError(f"draw must be 'detectable' or 'all', got {draw!r}")
     t0 = time.perf_counter()
     card = card_for_test(card, test)
-    motion = {"depth_m": holdout_depth * test.motion["depth_m"]} if holdout_depth != 1.0 else {}
-    if holdout_drag_speed != 1.0:
-        motion["drag_speed_m_s"] = holdout_drag_speed * test.motion["drag_speed_m_s"]
-    if not motion:
-        raise ValueError("the held-out condition must differ from the test: give a holdout depth or "
-                         "drag speed factor other than 1")
-    holdout_test = test.with_motion(**motion)
+    holdout_test = holdout_condition(test, holdout_depth, holdout_drag_speed)
     diag = dg.Diagnosis(card, test, effects, holdout_test, sim_seeds=sim_seeds, fingerprint_seeds=sim_seeds)
     usable = [e for e in diag.effects if e.name not in diag.skipped]
     store = open_store(storage, out_dir)
@@ -216,29 +246,11 @@ def run_selfcheck(cases: int, seed: int, out_dir: str, test, card, effects, stor
                      "holdout_excess_closed": sh.get("holdout_excess_closed"),
                      "ranking": [f["name"] for f in a["effects"]]})
     names = [e.name for e in usable]
-    confusion = {t: {p: sum(1 for r in rows if r["true_effect"] == t and r["first_ranked"] == p) for p in names}
-                 for t in names}
-    right = [r for r in rows if r["true_effect"] == r["first_ranked"]]
-    unflagged = [r for r in rows if not r["indistinguishable_from"]]
-    closed = [r["holdout_gap_closed"] for r in rows if r["holdout_gap_closed"] is not None]
-    excess = [r["holdout_excess_closed"] for r in rows if r["holdout_excess_closed"] is not None]
     out = {"schema": "calib-gap-selfcheck-1", "seed": seed, "test": test.name, "holdout_test": holdout_test.name,
            "card": card.name, "repeats": repeats, "noise_rel": noise_rel, "effects": names,
            "draw": draw, "scan_sd_m": scan_sd_m, "screen": screened,
            "drawable_effects": sorted(allowed),
-           "skipped_effects": diag.skipped, "cases": rows,
-           "accuracy": len(right) / len(rows) if rows else None,
-           "accuracy_unflagged": (sum(1 for r in unflagged if r["true_effect"] == r["first_ranked"]) /
-                                  len(unflagged)) if unflagged else None,
-           "flagged_indistinguishable": len(rows) - len(unflagged),
-           "flagged_and_true_in_set": sum(1 for r in rows if r["indistinguishable_from"] and
-                                          (r["true_effect"] == r["first_ranked"] or
-                                           r["true_effect"] in r["indistinguishable_from"])),
-           "mean_holdout_gap_closed": float(np.mean(closed)) if closed else None,
-           "mean_holdout_excess_closed": float(np.mean(excess)) if excess else None,
-           "holdout_gap_within_noise": sum(1 for r in rows if r["holdout_excess_closed"] is None),
-           "median_magnitude_error": float(np.median([r["magnitude_error"] for r in right])) if right else None,
-           "confusion": confusion,
+           "skipped_effects": diag.skipped, "cases": rows, **summary(rows, names),
            "runs": {"count": len({s.key() for s in everything + verify}),
                     "wall_s": sum(results[k]["wall_s"] for k in {s.key() for s in everything + verify}),
                     "particles": sorted({results[s.key()]["particles"] for s in everything})},

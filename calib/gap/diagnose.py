@@ -199,8 +199,8 @@ def analyse(diag: Diagnosis, results: dict, measured_list: list[dict], surface: 
             sigma_any[n] = max(s if math.isfinite(s) else model.ASSUMED_REL_SD * abs(base[n]), 1e-9)
     detect = [model.detectability(r, sigma, feats, corr) for r in responses]
     if diag.fp_seeds < 2:
-        notes.append("one fingerprint seed: 'detectability' takes each fingerprint as one pair of runs "
-                     "measured it, and the runs' own seed-to-seed noise can make an effect look "
+        notes.append("one fingerprint seed: 'detectability' takes each fingerprint from the one pair of runs that "
+                     "measured it, and that pair's seed-to-seed noise can make an effect look "
                      "detectable (--fingerprint-seeds 3 gives a screen to trust)")
     by_name = {r.effect.name: r for r in responses}
     fits = {f["name"]: f for f in ranked["fits"]}

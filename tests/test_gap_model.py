@@ -111,7 +111,7 @@ def test_detectability_finds_where_an_effect_leaves_the_noise():
     sides = model.detectability(rs, {"a": 1.0}, ["a"])["sides"]
     assert [x["end"] for x in sides] == [0.5, 2.0]
     assert sides[0]["detectable_from"] is None and sides[1]["detectable_from"] is not None
-    assert model.toward(rs, 2.0, 0.5) == pytest.approx(math.sqrt(2.0))
+    assert model.toward(rs.effect, 2.0, 0.5) == pytest.approx(math.sqrt(2.0))
     # a fingerprint's own seed noise (variance 4 of its mean change at m = 1) is taken off the
     # chi2: 100 - 4 at the design point, 25 - 0.5^2 x 4 half-way
     noisy = model.Response(e, [(0.0, {"a": 0.0}), (1.0, {"a": 10.0})], noise={1.0: {"a": 4.0}})

@@ -168,6 +168,13 @@ class Diagnosis:
         return setup
 
 
+def seed_groups(diag: Diagnosis, results: dict) -> list[list[dict]]:
+    """Feature dicts of the runs that differ by bed seed only: the baseline's, then each design
+    magnitude's of each effect (what the pooled scatter and correlation are taken over)."""
+    return [[results[s.key()]["features"] for s in diag.base]] + \
+        [[results[s.key()]["features"] for s in seeds] for v in diag.designs.values() for seeds in v]
+
+
 def analyse(diag: Diagnosis, results: dict, measured_list: list[dict], surface: bool,
             holdout_list: list[dict] | None = None) -> dict:
     """Rank the effects on the measured features (no runs): the gap.json parts that do not need
@@ -175,8 +182,7 @@ def analyse(diag: Diagnosis, results: dict, measured_list: list[dict], surface: 
     names = [f.name for f in ALL_FEATURES]
     measured, sd_meas = model.stats(measured_list, names)
     base = model.stats([results[s.key()]["features"] for s in diag.base], names)[0]
-    groups = [[results[s.key()]["features"] for s in diag.base]] + \
-        [[results[s.key()]["features"] for s in seeds] for v in diag.designs.values() for seeds in v]
+    groups = seed_groups(diag, results)
     rel, dof = model.pooled_relative_sd(groups, names)
     sd_sim = {n: rel[n] * abs(base[n]) for n in names}
     feats = _used_features(measured, base, surface)

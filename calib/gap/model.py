@@ -206,17 +206,18 @@ def fingerprint_chi2(resp: "Response", m: float, sigma: dict, feats: list[str], 
     return raw - noise, noise
 
 
-def side_ends(resp: "Response") -> list[float]:
-    """The far design magnitude on each side of the baseline (below first)."""
-    b = resp.effect.baseline
-    below, above = [m for m in resp.m if m < b], [m for m in resp.m if m > b]
-    return ([float(min(below))] if below else []) + ([float(max(above))] if above else [])
+def side_ends(baseline: float, magnitudes) -> list[float]:
+    """The far magnitude on each side of ``baseline`` among ``magnitudes`` (below first)."""
+    below = [float(m) for m in magnitudes if m < baseline]
+    above = [float(m) for m in magnitudes if m > baseline]
+    return ([min(below)] if below else []) + ([max(above)] if above else [])
 
 
-def toward(resp: "Response", end: float, u: float) -> float:
-    """The magnitude a share u of the way from the baseline to ``end`` (in log m for a log effect)."""
-    b = resp.effect.baseline
-    if resp.effect.scale == "log":
+def toward(effect, end: float, u: float) -> float:
+    """The magnitude a share u of the way from the effect's baseline to ``end`` (in log m for a
+    log effect)."""
+    b = effect.baseline
+    if effect.scale == "log":
         return float(math.exp(math.log(b) + u * (math.log(end) - math.log(b))))
     return float(b + u * (end - b))
 
@@ -229,8 +230,8 @@ def detectability(resp: "Response", sigma: dict, feats: list[str], corr=None) ->
     not detectable cannot be told from noise, whatever the ranking."""
     thr = detection_threshold(len(feats))
     sides = []
-    for end in side_ends(resp):
-        grid = [end] if resp.effect.discrete else [toward(resp, end, u) for u in np.linspace(0, 1, 41)[1:]]
+    for end in side_ends(resp.effect.baseline, resp.m):
+        grid = [end] if resp.effect.discrete else [toward(resp.effect, end, u) for u in np.linspace(0, 1, 41)[1:]]
         c = [fingerprint_chi2(resp, m, sigma, feats, corr) for m in grid]
         hit = next((m for m, ci in zip(grid, c) if ci[0] >= thr), None)
         sides.append({"end": end, "chi2_at_end": c[-1][0], "noise_chi2_removed": c[-1][1],

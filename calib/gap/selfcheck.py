@@ -37,8 +37,9 @@ import pandas as pd
 from calib.gap import diagnose as dg
 from calib.gap.command import _clean, open_store
 from calib.gap.effects.base import RunSetup
-from calib.gap.features import add_noise, force_features, sensor_noise
+from calib.gap.features import ALL_FEATURES, SURFACE_FEATURES, add_noise, force_features, sensor_noise
 from calib.gap.measured import phase_bounds
+from calib.gap.model import side_ends, toward
 from calib.gap.runs import run_all
 from dem.util.files import write_json
 from dem.trials.replay import anchor_config_for
@@ -55,17 +56,11 @@ def draw_case(effects, card: dict, rng: np.random.Generator, allowed: dict | Non
     design = e.design(card)
     if e.discrete:
         return e, float(design[-1])
-    ends = [d for d in (min(design), max(design)) if d != e.baseline]
-    below = [d for d in ends if d < e.baseline]
-    above = [d for d in ends if d > e.baseline]
-    ends = ([min(below)] if below else []) + ([max(above)] if above else [])   # far end per side
+    ends = side_ends(e.baseline, design)
     if allowed is not None:
         ends = [d for d in ends if d in allowed[e.name]]
     end = ends[int(rng.integers(len(ends)))]
-    u = float(rng.uniform(0.5, 1.0))
-    if e.scale == "log":
-        return e, float(math.exp(math.log(e.baseline) + u * (math.log(end) - math.log(e.baseline))))
-    return e, float(e.baseline + u * (end - e.baseline))
+    return e, toward(e, end, float(rng.uniform(0.5, 1.0)))
 
 
 def screen(diag, results: dict, repeats: int) -> tuple[dict, list]:
@@ -79,10 +74,8 @@ def screen(diag, results: dict, repeats: int) -> tuple[dict, list]:
     truth invisible is left to the diagnosis to flag. Returns (effect name -> drawable ends,
     one row per side)."""
     from calib.gap import model
-    from calib.gap.features import FORCE_FEATURES
-    names = [f.name for f in FORCE_FEATURES] + ["trench_depth_m", "mound_height_m"]
-    groups = [[results[s.key()]["features"] for s in diag.base]] + \
-        [[results[s.key()]["features"] for s in seeds] for v in diag.designs.values() for seeds in v]
+    names = [f.name for f in ALL_FEATURES]
+    groups = dg.seed_groups(diag, results)
     base = model.stats(groups[0], names)[0]
     rel, _ = model.pooled_relative_sd(groups, names)
     feats = [n for n in names if math.isfinite(base[n]) and math.isfinite(rel[n])]
@@ -92,8 +85,8 @@ def screen(diag, results: dict, repeats: int) -> tuple[dict, list]:
     thr = model.detection_threshold(len(feats))
     allowed, rows = {}, []
     for r in diag.responses(results):
-        for end in model.side_ends(r):
-            m = end if r.effect.discrete else model.toward(r, end, 0.5)
+        for end in side_ends(r.effect.baseline, r.m):
+            m = end if r.effect.discrete else toward(r.effect, end, 0.5)
             debiased, noise = model.fingerprint_chi2(r, m, sigma, feats, corr)
             c = debiased + noise
             rows.append({"effect": r.effect.name, "end": end, "weakest_drawn": m, "chi2": c,
@@ -134,8 +127,8 @@ def with_scan(features: dict, run_features: dict, scan_sd_m: float, rng: np.rand
     """The measured features plus the surface ones of the run (trench depth, mound height, m),
     each with white scan noise of ``scan_sd_m``."""
     out = dict(features)
-    for n in ("trench_depth_m", "mound_height_m"):
-        out[n] = float(run_features[n] + scan_sd_m * rng.standard_normal())
+    for f in SURFACE_FEATURES:
+        out[f.name] = float(run_features[f.name] + scan_sd_m * rng.standard_normal())
     return out
 
 

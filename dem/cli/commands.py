@@ -232,6 +232,15 @@ def _add_anchor(sub):
                         "the whole bed). With the seed card the forces are still +84 %% (mean "
                         "holding) at one insertion depth: check it on your material "
                         "(studies/anchor_zone) before trusting it")
+    p.add_argument("--sleep-margin", type=float, default=None, metavar="M",
+                   help="let particles at rest farther than M (m) from the tool sleep: not "
+                        "integrated, their contacts with each other not computed, woken when the "
+                        "tool comes within M or a moving grain touches them (dem/engine/sleep.py; "
+                        "default: all awake). An approximation: check the margin "
+                        "(studies/sleeping_far_field)")
+    p.add_argument("--sleep-speed", type=float, default=None, metavar="V",
+                   help="speed (m/s) below which a particle counts as at rest for --sleep-margin "
+                        "(default 1e-3)")
     p.add_argument("--checkpoint-every", type=float, default=None,
                    help="simulated seconds between checkpoints OUT/anchor.ckpt (default 0.05; 0 = "
                         "none); rerunning the command resumes")
@@ -270,6 +279,7 @@ def _cmd_anchor(args) -> int:
     kw = {}
     for name, key in (("insert_speed", "insert_speed_m_s"), ("drag_speed", "drag_speed_m_s"),
                       ("retract_speed", "retract_speed_m_s"), ("zone_margin", "zone_margin_m"),
+                      ("sleep_margin", "sleep_margin_m"), ("sleep_speed", "sleep_speed_m_s"),
                       ("checkpoint_every", "checkpoint_every_s")):
         v = getattr(args, name)
         if v is not None:

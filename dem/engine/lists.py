@@ -15,6 +15,7 @@ from dem.engine.neighbors import (PairSearch, bin_particles, carry_pair_state, c
                                   cell_axes, cell_strides, drop_fixed_pairs, gather_blocks,
                                   outside_domain, pair_blocks, transpose_cross_pairs)
 from dem.engine.recycle import Recycled, zero_rows
+from dem.engine.sleep import split_dormant
 from dem.engine.walls import wall_candidates
 from dem.util.errors import SimulationError
 
@@ -25,10 +26,15 @@ def drop_spent_bonds(sim) -> None:
     same bits, and the pair kernel no longer reads a bond state per listed pair. Counters
     (``bonds_broken``, ``bonds_lost_by_separation``) keep their values; ``install_bonds`` starts
     new arrays."""
-    if sim.has_bonds and not np.any(sim.bond_state == BOND_INTACT):
-        sim.bond_state = np.zeros(0, dtype=np.int8)
-        sim.bond_ref = np.zeros(0)
-        sim.has_bonds = False
+    dormant = getattr(sim, "dormant", None)
+    if not sim.has_bonds or np.any(sim.bond_state == BOND_INTACT) or (
+            dormant is not None and np.any(dormant[3] == BOND_INTACT)):
+        return
+    sim.bond_state = np.zeros(0, dtype=np.int8)
+    sim.bond_ref = np.zeros(0)
+    sim.has_bonds = False
+    if dormant is not None:
+        sim.dormant = (*dormant[:3], np.zeros(0, dtype=np.int8), np.zeros(0))
 
 
 class NeighbourLists:
@@ -79,13 +85,31 @@ class NeighbourLists:
 
     def _permute_particles(self, new_to_old: np.ndarray) -> None:
         """Reorder/drop the per-particle arrays (new index -> old index)."""
-        for name in ("pos", "vel", "omg", "force", "torque", "rad", "mass", "mat", "ids", "fixed"):
+        names = ("pos", "vel", "omg", "force", "torque", "rad", "mass", "mat", "ids", "fixed")
+        if getattr(self, "asleep", None) is not None:
+            names += ("asleep",)
+        for name in names:
             setattr(self, name, np.take(getattr(self, name), new_to_old, axis=0))
         self.inv_mass = 1.0 / self.mass
         self.inv_inertia = 1.0 / (0.4 * self.mass * self.rad**2)
-        if self.fixed.any():
-            self.inv_mass[self.fixed] = 0.0
-            self.inv_inertia[self.fixed] = 0.0
+        immobile = self.immobile()
+        if immobile.any():
+            self.inv_mass[immobile] = 0.0
+            self.inv_inertia[immobile] = 0.0
+
+    def immobile(self) -> np.ndarray:
+        """Particles that do not move: fixed ones and, with a sleep policy, sleeping ones."""
+        asleep = getattr(self, "asleep", None)
+        return self.fixed if asleep is None else self.fixed | asleep
+
+    def _old_pairs(self):
+        """The pairs of the list being replaced with their state (history, bond state, bond
+        reference): the live ones, then the dormant ones (:mod:`dem.engine.sleep`)."""
+        live = (self.pair_i, self.pair_j, self.pair_hist, self.bond_state, self.bond_ref)
+        dormant = getattr(self, "dormant", None)
+        if dormant is None:
+            return live
+        return tuple(np.concatenate([a, b]) for a, b in zip(live, dormant))
 
     def _rebuild(self, doomed=None) -> None:
         """Remove escaped (and ``doomed``) particles, sort spatially, rebuild pair and wall lists
@@ -116,8 +140,10 @@ class NeighbourLists:
         zero_rows(hist)
         state = np.zeros(pj.size if self.has_bonds else 0, dtype=np.int8)
         ref = np.zeros(pj.size if self.has_bonds else 0)
-        lost = carry_pair_state(old_to_new, self.pair_i, self.pair_j, self.pair_hist,
-                                self.bond_state, self.bond_ref, start, pj, hist, state, ref)
+        lost = carry_pair_state(old_to_new, *self._old_pairs(), start, pj, hist, state, ref)
+        if getattr(self, "asleep", None) is not None:
+            (start, pi, pj, hist, state, ref), self.dormant = split_dormant(
+                start, pi, pj, hist, state, ref, self.immobile())
         if self.has_bonds:
             self.bonds_lost_by_separation += int(lost.sum())
             self.bond_state, self.bond_ref = state, ref

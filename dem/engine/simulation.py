@@ -31,6 +31,8 @@ from dem.engine.lists import NeighbourLists
 from dem.engine.materials import COL_DEFINED, COL_MODEL, MODEL_LINEAR, ContactLaw, Material, pair_table
 from dem.engine.neighbors import CellGrid, PairSearch, bin_particles
 from dem.engine.tools import Tool, tool_arrays, tool_displacements, tool_record
+from dem.engine.sleep import SleepPolicy
+from dem.engine.sleep_control import update_sleep, wake_all
 from dem.engine.time_step import DEFAULT_SAFETY, stable_time_step
 from dem.engine.walls import PrimitiveTable
 from dem.util.errors import SimulationError, require_finite_array, require_nonnegative, require_positive
@@ -88,6 +90,7 @@ class Simulation(NeighbourLists):
         self.bonds_lost_by_separation = 0
         self.rebuilds = 0
         self.records: list[dict] = []
+        self.sleep_policy = None
         self._empty_lists()
         self._ready = False
         self._forces_valid = False
@@ -141,6 +144,8 @@ class Simulation(NeighbourLists):
         self.mat = np.concatenate([self.mat, np.full(k, material, dtype=np.int64)])
         self.ids = np.concatenate([self.ids, ids])
         self.fixed = np.concatenate([self.fixed, fx])
+        if getattr(self, "asleep", None) is not None:
+            self.asleep = np.concatenate([self.asleep, np.zeros(k, dtype=bool)])
         self._ready = False
         self._forces_valid = False
         if check_overlap and self.n_particles > 1:
@@ -288,6 +293,8 @@ class Simulation(NeighbourLists):
         gap_tolerance = require_nonnegative("gap_tolerance", gap_tolerance, "m")
         if not self._ready:
             self.prepare()
+        if getattr(self, "dormant", None) is not None:
+            raise ValueError("install bonds before particles sleep (enable_sleeping)")
         if gap_tolerance > self.skin:
             raise ValueError(f"gap_tolerance must be in [0, skin = {self.skin:.3g}] m, got {gap_tolerance}")
         if not self.has_bonds:
@@ -309,7 +316,11 @@ class Simulation(NeighbourLists):
 
     @property
     def bonds_intact(self) -> int:
-        return int(np.sum(self.bond_state == BOND_INTACT)) if self.has_bonds else 0
+        if not self.has_bonds:
+            return 0
+        dormant = getattr(self, "dormant", None)
+        asleep = 0 if dormant is None else int(np.sum(dormant[3] == BOND_INTACT))
+        return int(np.sum(self.bond_state == BOND_INTACT)) + asleep
 
     # ------------------------------------------------------------------ running
     def run(self, duration: float | None = None, steps: int | None = None, progress: bool = False,
@@ -336,6 +347,9 @@ class Simulation(NeighbourLists):
                 chunk = min(self.record_every - (self.step % self.record_every), steps - done)
                 self._advance_chunk(chunk)
                 done += chunk
+                if getattr(self, "sleep_policy", None) is not None and \
+                        self.step >= self.sleep_next_step:
+                    update_sleep(self)
                 if bar is not None:
                     bar.update(chunk)
                 if self.step % self.record_every == 0:
@@ -374,7 +388,7 @@ class Simulation(NeighbourLists):
             self._tool_last = np.zeros((nt, 6))
             self._tool_steps = 0
         counters = np.zeros(1, dtype=np.int64)
-        params = np.array([*self.gravity, self.local_damping, (0.5 * self.skin) ** 2])
+        params = self._step_params()
         if not self._forces_valid:
             self._prime_forces(params, counters)
         s = 0
@@ -399,6 +413,30 @@ class Simulation(NeighbourLists):
         self._tool_steps += nsteps
         self.bonds_broken += int(counters[0])
 
+    def enable_sleeping(self, policy: SleepPolicy | None) -> None:
+        """Let particles at rest away from the tools sleep (:mod:`dem.engine.sleep`; None: all
+        awake from now on). Decisions are taken every ``policy.every_steps`` steps of
+        :meth:`run` (at the first record after that many steps), the first one now."""
+        if policy is not None:
+            policy.validate()
+        if not self._ready:
+            self.prepare()
+        if not self._forces_valid:
+            counters = np.zeros(1, dtype=np.int64)
+            self._prime_forces(self._step_params(), counters)
+            self.bonds_broken += int(counters[0])
+        self.sleep_policy = policy
+        if getattr(self, "asleep", None) is None:
+            self.asleep = np.zeros(self.n_particles, dtype=bool)
+        if policy is None:
+            wake_all(self)
+        else:
+            update_sleep(self)
+
+    def _step_params(self) -> np.ndarray:
+        """The kernels' scalar parameters: gravity (m/s2), local damping, (half skin)^2 (m2)."""
+        return np.array([*self.gravity, self.local_damping, (0.5 * self.skin) ** 2])
+
     def _prime_forces(self, params, counters) -> None:
         """Forces at the current state without moving (histories not advanced: dt = 0)."""
         nt = len(self.tools)
@@ -410,6 +448,18 @@ class Simulation(NeighbourLists):
         tools = (R, x, zeros, zeros, np.zeros(1), np.zeros((nt, 6)), np.zeros((nt, 6)))
         prime_forces(*self._kernel_args(), tools, self._table, params, counters)
         self._forces_valid = True
+
+    def refresh_forces(self, which: np.ndarray) -> None:
+        """Evaluate the forces of the particles ``which`` (bool mask) afresh at the current state
+        (dt = 0, as :meth:`_prime_forces`); every other particle keeps the forces of the last
+        step. Bonds broken by the evaluation are counted."""
+        keep_f = self.force.copy()
+        keep_t = self.torque.copy()
+        counters = np.zeros(1, dtype=np.int64)
+        self._prime_forces(self._step_params(), counters)
+        self.bonds_broken += int(counters[0])
+        self.force[~which] = keep_f[~which]
+        self.torque[~which] = keep_t[~which]
 
     def _nonfinite_message(self, i: int) -> str:
         parts = []
@@ -437,6 +487,8 @@ class Simulation(NeighbourLists):
                "removed": self.removed, "kinetic_J": self.kinetic_energy(),
                "potential_J": self.potential_energy(), "bonds_intact": self.bonds_intact,
                "bonds_broken": self.bonds_broken + self.bonds_lost_by_separation}
+        if getattr(self, "sleep_policy", None) is not None:
+            row["particles_asleep"] = int(self.asleep.sum())
         row.update(tool_record(self.tools, self.time, self._tool_last, self._tool_total, self._tool_steps))
         self._tool_total[:] = 0.0
         self._tool_steps = 0

@@ -30,6 +30,12 @@ within that horizontal distance of the tool's footprint, behind a shell of fixed
 (:mod:`dem.trials.active_zone`). Experimental: with the seed card the forces are far from the whole bed's
 even at a margin of one insertion depth (``studies/anchor_zone``).
 
+Sleeping far field (``sleep_margin_m``, default None = every particle awake): particles at rest
+farther than the margin from the tool sleep and wake when the tool or moving soil reaches them
+(:mod:`dem.engine.sleep`; ``sleep_speed_m_s`` is the speed of "at rest"). The forces are an
+approximation of the whole bed's; ``studies/sleeping_far_field`` measures how close. forces.csv
+then has the column ``particles_awake``.
+
 Interruption: every ``checkpoint_every_s`` simulated seconds (default 0.05 s) the run saves
 ``OUT/anchor.ckpt``; the same command run again resumes from it (bitwise the same result as an
 uninterrupted run; refused if the bed, card, tool or configuration differ) and deletes it at the
@@ -60,6 +66,7 @@ from dem.io.card import Card, load_card
 from dem.util.files import atomic_open, write_csv, write_text
 from dem.io.checkpoint import load_checkpoint
 from dem.engine.kinematics import PrescribedMotion
+from dem.engine.sleep import SleepPolicy
 from dem.io.tool_spec import ToolSpec, load_tool_spec
 
 
@@ -77,6 +84,8 @@ class AnchorConfig:
     dt_fraction: float = 0.25
     start_x_m: float | None = None
     zone_margin_m: float | None = None
+    sleep_margin_m: float | None = None
+    sleep_speed_m_s: float = 1e-3
     checkpoint_every_s: float = 0.05
     local_damping: float = 0.0
 
@@ -100,6 +109,15 @@ class AnchorConfig:
         if m is not None and not (isinstance(m, (int, float)) and math.isfinite(m) and m >= 0):
             raise ValueError(f"anchor zone_margin_m must be a finite number >= 0 m (or None for "
                              f"the whole bed), got {m!r}")
+        policy = self.sleep_policy()
+        if policy is not None:
+            policy.validate()
+
+    def sleep_policy(self) -> SleepPolicy | None:
+        """The engine's sleep policy of this run (None: every particle stays awake)."""
+        if self.sleep_margin_m is None:
+            return None
+        return SleepPolicy(margin_m=self.sleep_margin_m, speed_m_s=self.sleep_speed_m_s)
 
 
 def paper_config(**kw) -> AnchorConfig:
@@ -220,7 +238,19 @@ def force_frame(sim, start_x: float, bounds) -> pd.DataFrame:
     frame["drag_distance_m"] = np.clip(ts["anchor_xx_m"] - start_x, 0.0, None)
     frame["phase"] = _phase(frame.t_s.to_numpy(), bounds)
     frame["bonds_intact"] = ts["bonds_intact"]
+    if "particles_asleep" in ts:
+        frame["particles_awake"] = ts["particles"] - ts["particles_asleep"]
     return frame
+
+
+def _sleep_summary(sim, frame) -> dict | None:
+    """The sleep policy of the run and the share of particles awake (None: all were awake)."""
+    policy = getattr(sim, "sleep_policy", None)
+    if policy is None:
+        return None
+    awake = frame["particles_awake"] / sim.anchor_particles
+    return {**asdict(policy), "awake_share_mean": float(awake.mean()),
+            "awake_share_max": float(awake.max())}
 
 
 def _run_identity(bed: Bed, card: Card, spec: ToolSpec, cfg: AnchorConfig) -> dict:
@@ -247,6 +277,8 @@ def _new_anchor_sim(bed: Bed, card: Card, spec: ToolSpec, cfg: AnchorConfig, mot
     t = sim.add_tool("anchor", motion)
     spec.install(sim, t, ids["tool"])
     sim.prepare()
+    if cfg.sleep_policy() is not None:
+        sim.enable_sleeping(cfg.sleep_policy())
     sim.anchor_bonds_installed = int(bonds)
     sim.anchor_particles = sim.n_particles
     sim.anchor_zone = zone
@@ -375,6 +407,7 @@ def run_anchor(out_dir: str, bed: Bed | str, card: Card | None = None, tool: Too
         "tool": spec.name, "config": asdict(cfg), "surface_z_m": surface_z,
         "phase_end_times_s": list(bounds), "particles": n0, "bed_particles": int(bed.rad.size),
         "zone": zone.counts() if zone is not None else None,
+        "sleep": _sleep_summary(sim, frame),
         "particles_lost": int(n0 - sim.n_particles),
         "bonds_installed": sim.anchor_bonds_installed, "bonds_intact_end": int(sim.bonds_intact),
         "bed_contact_histories": int(getattr(sim, "bed_histories", 0)),  # absent: older checkpoints

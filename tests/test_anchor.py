@@ -259,8 +259,11 @@ def test_zone_run_agrees_with_the_whole_bed_and_a_tight_one_does_not(bed, three_
     assert np.all(np.isfinite(m["after_m"]) == np.isfinite(m["before_m"]))  # left-out columns kept
 
 
-def test_interrupted_anchor_run_resumes_bitwise(bed, tmp_path, monkeypatch):
-    cfg = dict(CFG, drag_m=0.01, hold_s=0.0, checkpoint_every_s=0.02)
+@pytest.mark.parametrize("sleep", [None, 0.01])
+def test_interrupted_anchor_run_resumes_bitwise(bed, tmp_path, monkeypatch, sleep):
+    """Also with a sleeping far field (its decisions follow the state, saved in the checkpoint);
+    the resumed part runs on 2 threads, the reference on 1."""
+    cfg = dict(CFG, drag_m=0.01, hold_s=0.0, checkpoint_every_s=0.02, sleep_margin_m=sleep)
     ref = tmp_path / "ref"
     run_anchor(str(ref), bed, card=_card(), cfg=AnchorConfig(**cfg), threads=1, progress=False,
                plots=False)
@@ -289,6 +292,22 @@ def test_interrupted_anchor_run_resumes_bitwise(bed, tmp_path, monkeypatch):
     a = pd.read_csv(ref / "forces.csv")
     b = pd.read_csv(out / "forces.csv")
     pd.testing.assert_frame_equal(a, b, check_exact=True)
+    if sleep is not None:
+        assert 0 < a["particles_awake"].min() < a["particles_awake"].max() <= s["particles"]
+
+
+def test_sleeping_far_field_keeps_the_drag_force_of_the_whole_bed(bed, three_rod_run, tmp_path):
+    """On this 12 x 5 cm test bin a 15 mm sleep margin leaves about half the grains asleep on
+    average and the mean holding force within the band of the 15 mm active zone above (+-50 %):
+    the sleeping grains push back on the awake soil. If they did not (their contacts with
+    awake grains left out), the rods would drag through half-empty soil. How large the margin
+    must be in a wide bed: studies/sleeping_far_field."""
+    _, full, _ = three_rod_run
+    s = run_anchor(str(tmp_path / "sleep"), bed, card=_card(), tool="three_rod",
+                   cfg=AnchorConfig(**CFG, sleep_margin_m=0.015), threads=1, progress=False,
+                   plots=False)
+    assert s["sleep"]["awake_share_mean"] < 0.8 and s["particles_lost"] == 0
+    assert s["mean_holding_N"] == pytest.approx(full["mean_holding_N"], rel=0.5)
 
 
 @pytest.mark.parametrize("patch, field", [
@@ -331,6 +350,8 @@ def test_builtin_tool_specs():
     (["anchor", "--bed", "missing.npz", "--out", "o"], "bed file"),
     (["anchor", "--drag-speed", "-1", "--out", "o"], "drag_speed"),
     (["anchor", "--zone-margin", "-0.01", "--out", "o"], "zone_margin"),
+    (["anchor", "--sleep-margin", "-0.01", "--out", "o"], "margin_m"),
+    (["anchor", "--sleep-margin", "0.01", "--sleep-speed", "0", "--out", "o"], "speed_m_s"),
     (["anchor", "--checkpoint-every", "-1", "--out", "o"], "checkpoint_every"),
     (["anchor", "--orientation", "abc", "--out", "o"], "orientation"),
 ])

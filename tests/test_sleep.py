@@ -95,7 +95,7 @@ def test_grains_at_rest_sleep_keep_their_springs_and_bonds_and_wake_with_the_sam
     springs = _keyed_hist(ref)  # as the evaluation at dt = 0 leaves them (Coulomb cap applied)
     bonds = sim.bonds_intact
     assert len(springs) > 300 and bonds > 100
-    sim.enable_sleeping(SleepPolicy(margin_m=0.01, speed_m_s=1e-3))
+    sim.enable_sleeping(SleepPolicy(margin_m=0.01, speed_m_s=1e-3, bonded_may_sleep=True))
     assert sim.asleep.mean() > 0.9 and sim.dormant[0].size > sim.pair_i.size
     assert sim.bonds_intact == bonds
     asleep = {**_keyed_hist(sim, sim.dormant[:3]), **_keyed_hist(sim)}
@@ -116,7 +116,8 @@ def test_grains_at_rest_sleep_keep_their_springs_and_bonds_and_wake_with_the_sam
 
 def test_sleeping_grains_do_not_move_and_their_contacts_stay_as_they_were(settled_pile):
     sim = _copy(settled_pile)
-    sim.enable_sleeping(SleepPolicy(margin_m=0.01, speed_m_s=1e-3, every_steps=2000))
+    sim.enable_sleeping(SleepPolicy(margin_m=0.01, speed_m_s=1e-3, every_steps=2000,
+                                    bonded_may_sleep=True))
     before = _keyed_hist(sim, sim.dormant[:3])
     ids_asleep = set(sim.ids[sim.asleep].tolist())
     x0 = {int(k): sim.pos[n].copy() for n, k in enumerate(sim.ids) if k in ids_asleep}
@@ -138,7 +139,7 @@ def test_sphere_rests_on_sleeping_soil(settled_pile):
     """A grain set down gently on the sleeping bed comes to rest on it: the sleeping grains push
     back with the contact law and carry its whole weight, and they do not move."""
     sim = _copy(settled_pile)
-    sim.enable_sleeping(SleepPolicy(margin_m=0.0, speed_m_s=0.05, every_steps=500))
+    sim.enable_sleeping(SleepPolicy(margin_m=0.0, speed_m_s=0.05, every_steps=500, bonded_may_sleep=True))
     top = int(np.argmax(np.where(sim.asleep, sim.pos[:, 2] + sim.rad, -np.inf)))
     top_id = int(sim.ids[top])
     x, r = sim.pos[top].copy(), float(sim.rad[top])
@@ -159,7 +160,7 @@ def test_sphere_rests_on_sleeping_soil(settled_pile):
 
 def test_a_falling_ball_wakes_the_grains_it_hits_and_a_tool_wakes_its_margin(settled_pile):
     sim = _copy(settled_pile)
-    sim.enable_sleeping(SleepPolicy(margin_m=0.0, every_steps=20))
+    sim.enable_sleeping(SleepPolicy(margin_m=0.0, every_steps=20, bonded_may_sleep=True))
     sim.record_every = 20
     asleep = int(sim.asleep.sum())
     x = sim.pos[np.argmax(np.where(sim.asleep, sim.pos[:, 2], -np.inf))]
@@ -175,7 +176,7 @@ def test_a_falling_ball_wakes_the_grains_it_hits_and_a_tool_wakes_its_margin(set
     tool = sim2.add_tool("rod", PrescribedMotion([0.0, 1.0], [[0.0, 0.0, tip]] * 2))
     sim2.add_tool_primitive(tool, geo.CYLINDER, geo.cylinder_row((0, 0, 0), (0, 0, 1), 0.05, 0.003),
                             steel)
-    sim2.enable_sleeping(SleepPolicy(margin_m=0.012))
+    sim2.enable_sleeping(SleepPolicy(margin_m=0.012, bonded_may_sleep=True))
     # distance (m) from each centre to the rod's box [-3, 3] mm x [-3, 3] mm x [tip, tip + 5 cm]
     d = np.column_stack([np.maximum(np.abs(sim2.pos[:, 0]) - 0.003, 0.0),
                          np.maximum(np.abs(sim2.pos[:, 1]) - 0.003, 0.0),
@@ -184,16 +185,31 @@ def test_a_falling_ball_wakes_the_grains_it_hits_and_a_tool_wakes_its_margin(set
     assert 3 <= near.sum() < near.size - 20
     alone = _copy(settled_pile)       # the same bed without the rod: the same grains at rest
     alone.invalidate_forces()         # (forces evaluated afresh, as after adding the rod)
-    alone.enable_sleeping(SleepPolicy(margin_m=0.012))
+    alone.enable_sleeping(SleepPolicy(margin_m=0.012, bonded_may_sleep=True))
     at_rest = alone.asleep[np.argsort(alone.ids)][np.argsort(np.argsort(sim2.ids))]
     assert at_rest.mean() > 0.8
     assert np.array_equal(sim2.asleep, at_rest & ~near)
 
 
+def test_a_bonded_grain_stays_awake_unless_allowed(settled_pile):
+    """Bonds break under motions far below the speed threshold: by default no grain with an
+    intact bond sleeps, so sleeping does not keep bonds the whole bed would lose."""
+    sim = _copy(settled_pile)
+    sim.enable_sleeping(SleepPolicy(margin_m=0.0))
+    bonded = np.zeros(sim.n_particles, dtype=bool)
+    intact = sim.bond_state == 1
+    bonded[sim.pair_i[intact]] = bonded[sim.pair_j[intact]] = True
+    assert bonded.mean() > 0.9 and not sim.asleep[bonded].any()   # (nearly all are bonded here)
+    allowed = _copy(settled_pile)
+    allowed.enable_sleeping(SleepPolicy(margin_m=0.0, bonded_may_sleep=True))
+    assert allowed.asleep.mean() > 0.8
+
+
 @pytest.mark.parametrize("kw, word", [(dict(margin_m=-0.01), "margin_m"),
                                       (dict(margin_m=0.01, speed_m_s=0.0), "speed_m_s"),
                                       (dict(margin_m=0.01, force_ratio=float("nan")), "force_ratio"),
-                                      (dict(margin_m=0.01, every_steps=0), "every_steps")])
+                                      (dict(margin_m=0.01, every_steps=0), "every_steps"),
+                                      (dict(margin_m=0.01, bonded_may_sleep=1), "bonded_may_sleep")])
 def test_bad_policy_names_the_parameter(kw, word):
     with pytest.raises(ValueError, match=word):
         SleepPolicy(**kw).validate()

@@ -430,8 +430,8 @@ class Simulation(NeighbourLists):
             self.asleep = np.zeros(self.n_particles, dtype=bool)
         if policy is None:
             wake_all(self)
-        else:
-            update_sleep(self)
+        elif update_sleep(self) and getattr(self, "dormant", None) is None:
+            self._rebuild()     # the sleepers' pairs leave the list now
 
     def _step_params(self) -> np.ndarray:
         """The kernels' scalar parameters: gravity (m/s2), local damping, (half skin)^2 (m2)."""

@@ -18,7 +18,11 @@ Decision (:func:`sleep_decision`, every ``every_steps`` steps): a particle sleep
 fixed, its centre lies farther than ``margin_m`` (plus its radius) from the bounding box of every
 tool, and it is at rest: translational speed and spin speed (``|omega| r``) below ``speed_m_s``,
 net force below ``force_ratio`` times its weight (so a grain in flight or one still settling
-stays awake), and no touching neighbour moves faster than ``speed_m_s``. A sleeping particle wakes
+stays awake), no touching neighbour moves faster than ``speed_m_s``, and no intact bond (unless
+``bonded_may_sleep``): a weak bond breaks under motions far below any speed threshold (the seed
+card's bonds break all through a freshly bonded bed within 0.1 s, ``studies/anchor_bonds``), and
+a sleeping grain would keep bonds that the whole bed loses, so the soil the tool reaches later
+would be stronger. A sleeping particle wakes
 when it comes within the margin of a tool or a touching neighbour moves faster than
 ``speed_m_s``. When a particle wakes its forces are evaluated afresh with all its contacts
 (dt = 0) before the next step.
@@ -44,12 +48,13 @@ class SleepPolicy:
     is within this distance (plus their radius) of a tool's bounding box stay awake;
     ``speed_m_s`` (m/s): the speed below which a particle counts as at rest; ``force_ratio``: the
     largest net force, in weights, of a particle that may sleep; ``every_steps``: steps between
-    two decisions."""
+    two decisions; ``bonded_may_sleep``: let particles with an intact bond sleep."""
 
     margin_m: float
     speed_m_s: float = 1e-3
     force_ratio: float = 0.5
     every_steps: int = 200
+    bonded_may_sleep: bool = False
 
     def validate(self) -> None:
         if not (math.isfinite(self.margin_m) and self.margin_m >= 0):
@@ -58,6 +63,8 @@ class SleepPolicy:
             raise ValueError(f"sleep speed_m_s must be a finite number > 0 m/s, got {self.speed_m_s!r}")
         if not (math.isfinite(self.force_ratio) and self.force_ratio > 0):
             raise ValueError(f"sleep force_ratio must be a finite number > 0, got {self.force_ratio!r}")
+        if not isinstance(self.bonded_may_sleep, bool):
+            raise ValueError(f"sleep bonded_may_sleep must be true or false, got {self.bonded_may_sleep!r}")
         if int(self.every_steps) != self.every_steps or self.every_steps < 1:
             raise ValueError(f"sleep every_steps must be an integer >= 1, got {self.every_steps!r}")
 
@@ -88,11 +95,23 @@ def near_boxes(pos, rad, boxes, margin):
 
 
 @njit(cache=True)
-def sleep_decision(vel, omg, rad, force, mass, gravity_norm, fixed, asleep, near, speed, force_ratio,
-                   pair_start, pair_j, active):
+def bonded_particles(n, pair_i, pair_j, bond_state):
+    """1 for each of the n particles with an intact bond in the list (``bond_state == 1``)."""
+    bonded = np.zeros(n, dtype=np.bool_)
+    for p in range(bond_state.shape[0]):
+        if bond_state[p] == 1:
+            bonded[pair_i[p]] = True
+            bonded[pair_j[p]] = True
+    return bonded
+
+
+@njit(cache=True)
+def sleep_decision(vel, omg, rad, force, mass, gravity_norm, fixed, asleep, near, awake_held,
+                   speed, force_ratio, pair_start, pair_j, active):
     """The new sleeping mask (bool per particle) from the rules of the module docstring.
 
     ``force`` is the net force of the last step (N; for an awake particle it holds every contact);
+    ``awake_held``: awake particles that may not fall asleep (intact bonds);
     ``pair_start``/``pair_j``/``active`` are the live half list and its touching flags."""
     n = vel.shape[0]
     speed2 = speed * speed
@@ -108,6 +127,8 @@ def sleep_decision(vel, omg, rad, force, mass, gravity_norm, fixed, asleep, near
             continue
         if asleep[i]:
             new[i] = True
+            continue
+        if awake_held[i]:
             continue
         f2 = force[i, 0] ** 2 + force[i, 1] ** 2 + force[i, 2] ** 2
         limit = force_ratio * mass[i] * gravity_norm

@@ -3,7 +3,10 @@
     python benchmarks/anchor_profile.py --bed BED.npz --test quick --out DIR [--threads 2]
 
 Makes (once, kept in DIR) two checkpoints of the anchor run on BED: one in the middle of the
-insertion and one in the middle of the drag. From each, and from the bench bed of the same
+insertion and one in the middle of the drag (or takes ``DIR/insertion.ckpt`` and
+``DIR/drag.ckpt`` when they are there: e.g. copies of a paper-scale run's ``anchor.ckpt``). A
+checkpoint of a run with a sleeping far field is profiled twice: with every particle woken (the
+whole bed, key ``insertion``/``drag``) and as it is (``insertion_sleeping``/``drag_sleeping``). From each, and from the bench bed of the same
 particle count (:func:`dem.trials.bench.build_bed`, made once and kept) after each of
 ``--bench-settle-steps`` (``dem bench bed`` settles 30,000 steps, 0.15 s, after which a
 5,000-grain bed is still partly falling; 200,000 steps let it come to rest), it times a window of
@@ -146,11 +149,14 @@ def _time_kernels(sim, reps: int) -> dict:
     return out
 
 
-def profile_window(ckpt: str, steps: int, reps: int, threads: int) -> dict:
-    """Whole-window timing from ``ckpt`` with the rebuilds timed apart, counts, kernel times."""
+def profile_window(ckpt: str, steps: int, reps: int, threads: int, wake: bool = False) -> dict:
+    """Whole-window timing from ``ckpt`` with the rebuilds timed apart, counts, kernel times.
+    ``wake``: first wake every sleeping particle and stop sleeping (the whole bed)."""
     from dem.io.checkpoint import load_checkpoint
     sim = load_checkpoint(ckpt)
     sim.threads = threads
+    if wake:
+        sim.enable_sleeping(None)
     sim.run(steps=20)  # compile / load the cache, first rebuild after the load
     from rebuild_timer import time_rebuilds
     spent = time_rebuilds(sim)
@@ -159,6 +165,7 @@ def profile_window(ckpt: str, steps: int, reps: int, threads: int) -> dict:
     wall = time.perf_counter() - t
     spent.stop()
     res = {"checkpoint": os.path.basename(ckpt), "steps": steps, "threads": threads,
+           "particles_awake": int(sim.n_particles - (sim.asleep.sum() if getattr(sim, "asleep", None) is not None else 0)),
            "step_s": wall / steps, "rebuild_s_per_step": spent.seconds / steps,
            "rebuilds_per_1000_steps": 1000.0 * spent.count / steps,
            "ms_per_rebuild": 1000.0 * spent.seconds / max(spent.count, 1),
@@ -194,8 +201,14 @@ def main(argv=None) -> None:
         paths[f"bench_bed_settled_{settle}"] = _bench_checkpoint(n, settle, a.out, a.threads)
     load = os.getloadavg()[0]
     import numba
+    windows = {}
+    for k, p in paths.items():
+        sleeping = getattr(load_checkpoint(p), "sleep_policy", None) is not None
+        windows[k] = profile_window(p, a.steps, a.reps, a.threads, wake=sleeping)
+        if sleeping:   # an anchor checkpoint of a run with a sleeping far field: also as it is
+            windows[k + "_sleeping"] = profile_window(p, a.steps, a.reps, a.threads)
     result = {"date_utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime()), "load_1min": load,
-              "windows": {k: profile_window(p, a.steps, a.reps, a.threads) for k, p in paths.items()}}
+              "windows": windows}
     result["load_1min_end"] = os.getloadavg()[0]
     result["threading_layer"] = numba.threading_layer()
     text = json.dumps(result, indent=2)

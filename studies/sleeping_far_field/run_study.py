@@ -40,16 +40,30 @@ def _reduced_domain():
     return mod
 
 
-def run_name(variant: str, margin: float) -> str:
-    return f"{variant}_m{round(1000 * margin)}"
+#: the engine's default "at rest" speed (m/s, dem.engine.sleep.SleepPolicy)
+DEFAULT_SPEED = 1e-3
 
 
-def _anchor(test: str, bed: str, out: str, margin: float, threads: int) -> float:
+def run_name(variant: str, margin: float, speed: float = DEFAULT_SPEED) -> str:
+    """``VARIANT_mMM`` (margin in mm), with ``_vSPEED`` (m/s) when not the default speed."""
+    name = f"{variant}_m{round(1000 * margin)}"
+    return name if speed == DEFAULT_SPEED else f"{name}_v{speed:g}"
+
+
+def variant_of(name: str) -> str:
+    """The variant of a run folder's name (the part before ``_mMM``)."""
+    parts = name.split("_")
+    cut = next(k for k, part in enumerate(parts) if part[:1] == "m" and part[1:].isdigit())
+    return "_".join(parts[:cut])
+
+
+def _anchor(test: str, bed: str, out: str, margin: float, speed: float, threads: int) -> float:
     """One ``dem anchor`` run with the sleeping far field; its wall time (s)."""
     t0 = time.time()
     subprocess.run([sys.executable, "-m", "dem.cli", "anchor", "--test", test, "--bed", bed,
-                    "--sleep-margin", str(margin), "--threads", str(threads), "--no-progress",
-                    "--out", out], check=True, cwd=REPO, stdout=subprocess.DEVNULL)
+                    "--sleep-margin", str(margin), "--sleep-speed", str(speed), "--threads",
+                    str(threads), "--no-progress", "--out", out], check=True, cwd=REPO,
+                   stdout=subprocess.DEVNULL)
     return time.time() - t0
 
 
@@ -60,9 +74,10 @@ def _note_wall(out: str, wall_s: float, threads: int) -> None:
          "finished_utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime())}) + "\n")
 
 
-def run_variant(variant: str, margin: float, seed: int, threads: int, beds: str | None) -> None:
+def run_variant(variant: str, margin: float, speed: float, seed: int, threads: int,
+                beds: str | None) -> None:
     rd = _reduced_domain()
-    out = os.path.join(RUNS, run_name(variant, margin), f"s{seed}")
+    out = os.path.join(RUNS, run_name(variant, margin, speed), f"s{seed}")
     if os.path.exists(os.path.join(out, "summary.json")):
         return
     os.makedirs(out, exist_ok=True)
@@ -73,17 +88,17 @@ def run_variant(variant: str, margin: float, seed: int, threads: int, beds: str 
         subprocess.run([sys.executable, "-m", "dem.cli", "fill", "--test", test, "--seed", str(seed),
                         "--threads", str(threads), "--no-progress", "--out", bed], check=True, cwd=REPO,
                        stdout=subprocess.DEVNULL)
-    _note_wall(out, _anchor(test, bed, out, margin, threads), threads)
+    _note_wall(out, _anchor(test, bed, out, margin, speed, threads), threads)
     for name in ("forces.png", "surface.png", "bed.npz", "bed.npz.fill.ckpt"):
         path = os.path.join(out, name)
         if os.path.exists(path):
             os.unlink(path)
 
 
-def run_paper(bed: str, margin: float, threads: int) -> None:
-    out = os.path.join(RUNS, run_name("paper", margin), "s0")
+def run_paper(bed: str, margin: float, speed: float, threads: int) -> None:
+    out = os.path.join(RUNS, run_name("paper", margin, speed), "s0")
     os.makedirs(out, exist_ok=True)
-    _note_wall(out, _anchor("paper", bed, out, margin, threads), threads)
+    _note_wall(out, _anchor("paper", bed, out, margin, speed, threads), threads)
 
 
 def _features(run_dir: str, variant: str) -> dict:
@@ -123,7 +138,7 @@ def summary() -> dict:
     scatter = rd_result["pooled_seed_sd"]
     out = {"pooled_seed_sd": scatter, "runs": {}}
     for name in sorted(os.listdir(RUNS)) if os.path.isdir(RUNS) else []:
-        variant = name.rsplit("_m", 1)[0]
+        variant = variant_of(name)
         seeds = sorted(d for d in os.listdir(os.path.join(RUNS, name))
                        if os.path.exists(os.path.join(RUNS, name, d, "summary.json")))
         if not seeds:
@@ -173,11 +188,13 @@ def main(argv=None) -> None:
     r.add_argument("variants", nargs="+")
     r.add_argument("--margins", type=float, nargs="+", default=[0.03])
     r.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    r.add_argument("--speed", type=float, default=DEFAULT_SPEED, help="sleep speed (m/s)")
     r.add_argument("--threads", type=int, default=1)
     r.add_argument("--beds", default=None, help="folder of beds: BEDS/VARIANT/sSEED/bed.npz")
     p = sub.add_parser("paper", help="the seed's paper-scale run with a sleeping far field")
     p.add_argument("--bed", required=True)
     p.add_argument("--margin", type=float, default=0.05)
+    p.add_argument("--speed", type=float, default=DEFAULT_SPEED, help="sleep speed (m/s)")
     p.add_argument("--threads", type=int, default=2)
     sub.add_parser("summary", help="results.json and tables.md from the runs")
     args = ap.parse_args(argv)
@@ -191,9 +208,9 @@ def main(argv=None) -> None:
         for v in args.variants:
             for m in args.margins:
                 for s in args.seeds:
-                    run_variant(v, m, s, args.threads, args.beds)
+                    run_variant(v, m, args.speed, s, args.threads, args.beds)
     elif args.cmd == "paper":
-        run_paper(args.bed, args.margin, args.threads)
+        run_paper(args.bed, args.margin, args.speed, args.threads)
     else:
         print(json.dumps(summary(), indent=2))
 

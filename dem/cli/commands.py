@@ -240,7 +240,7 @@ def _add_anchor(sub):
                         "(studies/sleeping_far_field)")
     p.add_argument("--sleep-speed", type=float, default=None, metavar="V",
                    help="speed (m/s) below which a particle counts as at rest for --sleep-margin "
-                        "(default 1e-3)")
+                        "(default 1e-4)")
     p.add_argument("--checkpoint-every", type=float, default=None,
                    help="simulated seconds between checkpoints OUT/anchor.ckpt (default 0.05; 0 = "
                         "none); rerunning the command resumes")

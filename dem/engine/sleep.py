@@ -51,7 +51,7 @@ class SleepPolicy:
     two decisions; ``bonded_may_sleep``: let particles with an intact bond sleep."""
 
     margin_m: float
-    speed_m_s: float = 1e-3
+    speed_m_s: float = 1e-4
     force_ratio: float = 0.5
     every_steps: int = 200
     bonded_may_sleep: bool = False

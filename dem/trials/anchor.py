@@ -85,7 +85,7 @@ class AnchorConfig:
     start_x_m: float | None = None
     zone_margin_m: float | None = None
     sleep_margin_m: float | None = None
-    sleep_speed_m_s: float = 1e-3
+    sleep_speed_m_s: float = 1e-4
     checkpoint_every_s: float = 0.05
     local_damping: float = 0.0
 

@@ -41,7 +41,7 @@ def _reduced_domain():
 
 
 #: the engine's default "at rest" speed (m/s, dem.engine.sleep.SleepPolicy)
-DEFAULT_SPEED = 1e-3
+DEFAULT_SPEED = 1e-4
 
 
 def run_name(variant: str, margin: float, speed: float = DEFAULT_SPEED) -> str:

@@ -32,7 +32,7 @@ from dem.engine.materials import COL_DEFINED, COL_MODEL, MODEL_LINEAR, ContactLa
 from dem.engine.neighbors import CellGrid, PairSearch, bin_particles
 from dem.engine.tools import Tool, tool_arrays, tool_displacements, tool_record
 from dem.engine.sleep import SleepPolicy
-from dem.engine.sleep_control import update_sleep, wake_all
+from dem.engine.sleep_control import enable_sleeping, update_sleep
 from dem.engine.time_step import DEFAULT_SAFETY, stable_time_step
 from dem.engine.walls import PrimitiveTable
 from dem.util.errors import SimulationError, require_finite_array, require_nonnegative, require_positive
@@ -414,24 +414,9 @@ class Simulation(NeighbourLists):
         self.bonds_broken += int(counters[0])
 
     def enable_sleeping(self, policy: SleepPolicy | None) -> None:
-        """Let particles at rest away from the tools sleep (:mod:`dem.engine.sleep`; None: all
-        awake from now on). Decisions are taken every ``policy.every_steps`` steps of
-        :meth:`run` (at the first record after that many steps), the first one now."""
-        if policy is not None:
-            policy.validate()
-        if not self._ready:
-            self.prepare()
-        if not self._forces_valid:
-            counters = np.zeros(1, dtype=np.int64)
-            self._prime_forces(self._step_params(), counters)
-            self.bonds_broken += int(counters[0])
-        self.sleep_policy = policy
-        if getattr(self, "asleep", None) is None:
-            self.asleep = np.zeros(self.n_particles, dtype=bool)
-        if policy is None:
-            wake_all(self)
-        elif update_sleep(self) and getattr(self, "dormant", None) is None:
-            self._rebuild()     # the sleepers' pairs leave the list now
+        """Let particles at rest away from the tools sleep (None: all awake from now on);
+        :func:`dem.engine.sleep_control.enable_sleeping`."""
+        enable_sleeping(self, policy)
 
     def _step_params(self) -> np.ndarray:
         """The kernels' scalar parameters: gravity (m/s2), local damping, (half skin)^2 (m2)."""
@@ -448,18 +433,6 @@ class Simulation(NeighbourLists):
         tools = (R, x, zeros, zeros, np.zeros(1), np.zeros((nt, 6)), np.zeros((nt, 6)))
         prime_forces(*self._kernel_args(), tools, self._table, params, counters)
         self._forces_valid = True
-
-    def refresh_forces(self, which: np.ndarray) -> None:
-        """Evaluate the forces of the particles ``which`` (bool mask) afresh at the current state
-        (dt = 0, as :meth:`_prime_forces`); every other particle keeps the forces of the last
-        step. Bonds broken by the evaluation are counted."""
-        keep_f = self.force.copy()
-        keep_t = self.torque.copy()
-        counters = np.zeros(1, dtype=np.int64)
-        self._prime_forces(self._step_params(), counters)
-        self.bonds_broken += int(counters[0])
-        self.force[~which] = keep_f[~which]
-        self.torque[~which] = keep_t[~which]
 
     def _nonfinite_message(self, i: int) -> str:
         parts = []

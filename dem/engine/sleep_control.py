@@ -7,6 +7,41 @@ import numpy as np
 from dem.engine.sleep import bonded_particles, near_boxes, sleep_decision, tool_boxes
 
 
+def enable_sleeping(sim, policy) -> None:
+    """Let ``sim``'s particles at rest away from the tools sleep under ``policy``
+    (:class:`dem.engine.sleep.SleepPolicy`; None: all awake from now on). Decisions are taken
+    every ``policy.every_steps`` steps of ``sim.run`` (at the first record after that many
+    steps), the first one now."""
+    if policy is not None:
+        policy.validate()
+    if not sim._ready:
+        sim.prepare()
+    if not sim._forces_valid:
+        counters = np.zeros(1, dtype=np.int64)
+        sim._prime_forces(sim._step_params(), counters)
+        sim.bonds_broken += int(counters[0])
+    sim.sleep_policy = policy
+    if getattr(sim, "asleep", None) is None:
+        sim.asleep = np.zeros(sim.n_particles, dtype=bool)
+    if policy is None:
+        wake_all(sim)
+    elif update_sleep(sim) and getattr(sim, "dormant", None) is None:
+        sim._rebuild()     # the sleepers' pairs leave the list now
+
+
+def refresh_forces(sim, which: np.ndarray) -> None:
+    """Evaluate the forces of the particles ``which`` (bool mask) afresh at the current state
+    (dt = 0, as ``sim._prime_forces``); every other particle keeps the forces of the last step.
+    Bonds broken by the evaluation are counted."""
+    keep_f = sim.force.copy()
+    keep_t = sim.torque.copy()
+    counters = np.zeros(1, dtype=np.int64)
+    sim._prime_forces(sim._step_params(), counters)
+    sim.bonds_broken += int(counters[0])
+    sim.force[~which] = keep_f[~which]
+    sim.torque[~which] = keep_t[~which]
+
+
 def update_sleep(sim) -> int:
     """Take a sleep decision now (:func:`dem.engine.sleep.sleep_decision`) and apply it; returns
     how many particles changed state. A particle that wakes rebuilds the lists (its dormant
@@ -46,5 +81,5 @@ def _apply(sim, new: np.ndarray) -> int:
         sim.inv_inertia[new] = 0.0
         return count
     sim._rebuild()
-    sim.refresh_forces(np.isin(sim.ids, woke_ids))
+    refresh_forces(sim, np.isin(sim.ids, woke_ids))
     return count

@@ -277,8 +277,9 @@ def _new_anchor_sim(bed: Bed, card: Card, spec: ToolSpec, cfg: AnchorConfig, mot
     t = sim.add_tool("anchor", motion)
     spec.install(sim, t, ids["tool"])
     sim.prepare()
-    if cfg.sleep_policy() is not None:
-        sim.enable_sleeping(cfg.sleep_policy())
+    policy = cfg.sleep_policy()
+    if policy is not None:
+        sim.enable_sleeping(policy)
     sim.anchor_bonds_installed = int(bonds)
     sim.anchor_particles = sim.n_particles
     sim.anchor_zone = zone

@@ -3,8 +3,12 @@ checkpoint is rewritten (simulated time, step, sleeping grains, intact bonds, lo
 
     python studies/sleeping_far_field/progress_log.py OUT/anchor.ckpt > progress.jsonl
 """
-import os, pickle, time, json
+import json
+import os
+import pickle
 import sys
+import time
+
 p = sys.argv[1]
 seen = None
 while True:

@@ -311,6 +311,52 @@ def test_sleeping_far_field_keeps_the_drag_force_of_the_whole_bed(bed, three_rod
     assert s["mean_holding_N"] == pytest.approx(full["mean_holding_N"], rel=0.5)
 
 
+def test_a_smaller_skin_lists_fewer_pairs_and_keeps_the_forces(bed):
+    """The Verlet skin (``skin_factor``) is a list parameter, not physics: on the test bed with the
+    tool's bonds and a window of the insertion, 0.2 x the largest radius lists fewer pairs than the
+    default 0.4, rebuilds more often, and every touching pair stays listed, so the particles
+    follow the default run to rounding (positions within 1e-9 m after 400 steps; a missed
+    contact would leave a grain 0.1-1 mm off)."""
+    from dem.io.tool_spec import load_tool_spec
+    from dem.trials.anchor import _new_anchor_sim, plan_motion
+    from dem.trials.bed import load_bed
+    card = _card()
+    runs = {}
+    for factor in (None, 0.2):
+        cfg = AnchorConfig(**CFG, skin_factor=factor)
+        b = load_bed(bed, card)
+        _, _, motion, bounds = plan_motion(b, cfg)
+        sim = _new_anchor_sim(b, card, load_tool_spec("three_rod"), cfg, motion, bounds[3], 1)
+        r0 = sim.rebuilds
+        listed = sim.pair_j.size
+        sim.run(steps=400)
+        d = sim.pos[sim.pair_i] - sim.pos[sim.pair_j]
+        touching = np.einsum("ij,ij->i", d, d) < (sim.rad[sim.pair_i] + sim.rad[sim.pair_j]) ** 2
+        gap = np.linalg.norm(sim.pos[:, None, :] - sim.pos[None, :, :], axis=2) \
+            - sim.rad[:, None] - sim.rad[None, :]
+        all_touching = int(np.sum(np.triu(gap < 0.0, 1)))
+        order = np.argsort(sim.ids)
+        runs[factor] = (sim.skin, listed, sim.rebuilds - r0, sim.pos[order], int(touching.sum()),
+                        all_touching, float(sim.rad.max()))
+    skin0, listed0, reb0, pos0, t0, all0, rmax = runs[None]
+    skin1, listed1, reb1, pos1, t1, all1, _ = runs[0.2]
+    assert skin0 == pytest.approx(0.4 * rmax) and skin1 == pytest.approx(0.2 * rmax)
+    assert listed1 < 0.85 * listed0
+    assert reb1 >= reb0
+    assert t0 == all0 and t1 == all1       # every touching pair is in the list
+    assert np.max(np.abs(pos1 - pos0)) < 1e-9
+
+
+def test_skin_factor_is_part_of_the_run_identity_only_when_set(bed):
+    from dem.io.tool_spec import load_tool_spec
+    from dem.trials.anchor import _run_identity
+    from dem.trials.bed import load_bed
+    b, spec = load_bed(bed, _card()), load_tool_spec("three_rod")
+    plain = _run_identity(b, _card(), spec, AnchorConfig(**CFG))
+    assert "skin_factor" not in plain["config"]   # checkpoints from before the option resume
+    assert _run_identity(b, _card(), spec, AnchorConfig(**CFG, skin_factor=0.2)) != plain
+
+
 @pytest.mark.parametrize("patch, field", [
     ({"primitives": [{"type": "cylinder", "base_m": [0, 0, 0], "axis": [0, 0, 1], "length_m": 0.08,
                       "diameter_m": -1}]}, "primitives[0].diameter_m"),
@@ -354,6 +400,7 @@ def test_builtin_tool_specs():
     (["anchor", "--sleep-margin", "-0.01", "--out", "o"], "margin_m"),
     (["anchor", "--sleep-margin", "0.01", "--sleep-speed", "0", "--out", "o"], "speed_m_s"),
     (["anchor", "--checkpoint-every", "-1", "--out", "o"], "checkpoint_every"),
+    (["anchor", "--skin-factor", "0.01", "--out", "o"], "skin_factor"),
     (["anchor", "--orientation", "abc", "--out", "o"], "orientation"),
 ])
 def test_cli_bad_input_exit_2(args, word, tmp_path):

@@ -241,6 +241,9 @@ def _add_anchor(sub):
     p.add_argument("--sleep-speed", type=float, default=None, metavar="V",
                    help="speed (m/s) below which a particle counts as at rest for --sleep-margin "
                         "(default 1e-4)")
+    p.add_argument("--skin-factor", type=float, default=None, metavar="F",
+                   help="Verlet skin as F x the largest radius, in [0.05, 1] (default 0.4); 0.2 "
+                        "runs the seed's paper bed 1.1-1.35x faster (benchmarks/README.md)")
     p.add_argument("--checkpoint-every", type=float, default=None,
                    help="simulated seconds between checkpoints OUT/anchor.ckpt (default 0.05; 0 = "
                         "none); rerunning the command resumes")
@@ -280,7 +283,7 @@ def _cmd_anchor(args) -> int:
     for name, key in (("insert_speed", "insert_speed_m_s"), ("drag_speed", "drag_speed_m_s"),
                       ("retract_speed", "retract_speed_m_s"), ("zone_margin", "zone_margin_m"),
                       ("sleep_margin", "sleep_margin_m"), ("sleep_speed", "sleep_speed_m_s"),
-                      ("checkpoint_every", "checkpoint_every_s")):
+                      ("skin_factor", "skin_factor"), ("checkpoint_every", "checkpoint_every_s")):
         v = getattr(args, name)
         if v is not None:
             kw[key] = v

@@ -36,6 +36,13 @@ farther than the margin from the tool sleep and wake when the tool or moving soi
 approximation of the whole bed's; ``studies/sleeping_far_field`` measures how close. forces.csv
 then has the column ``particles_awake``.
 
+Verlet skin (``skin_factor``, default None = the engine's 0.4 x the largest radius): the lists
+hold the pairs closer than the skin and are rebuilt when a particle has moved half of it. With
+the seed's radii of 1-5 mm a skin set by the 5 mm grains lists about three pairs per touching
+one; 0.2 lists fewer and rebuilds more often (``benchmarks/README.md``: 1.1-1.35x at the paper
+scale). The physics is the same; the results differ from the default's at the rounding level,
+which a granular flow amplifies like any other rounding change.
+
 Interruption: every ``checkpoint_every_s`` simulated seconds (default 0.05 s) the run saves
 ``OUT/anchor.ckpt``; the same command run again resumes from it (bitwise the same result as an
 uninterrupted run; refused if the bed, card, tool or configuration differ) and deletes it at the
@@ -86,6 +93,7 @@ class AnchorConfig:
     zone_margin_m: float | None = None
     sleep_margin_m: float | None = None
     sleep_speed_m_s: float = 1e-4
+    skin_factor: float | None = None
     checkpoint_every_s: float = 0.05
     local_damping: float = 0.0
 
@@ -109,6 +117,10 @@ class AnchorConfig:
         if m is not None and not (isinstance(m, (int, float)) and math.isfinite(m) and m >= 0):
             raise ValueError(f"anchor zone_margin_m must be a finite number >= 0 m (or None for "
                              f"the whole bed), got {m!r}")
+        f = self.skin_factor
+        if f is not None and not (isinstance(f, (int, float)) and math.isfinite(f) and 0.05 <= f <= 1.0):
+            raise ValueError(f"anchor skin_factor must be in [0.05, 1] (x the largest radius; None "
+                             f"for the engine's 0.4), got {f!r}")
         policy = self.sleep_policy()
         if policy is not None:
             policy.validate()
@@ -257,6 +269,8 @@ def _run_identity(bed: Bed, card: Card, spec: ToolSpec, cfg: AnchorConfig) -> di
     """What a checkpoint must match to be resumed: the bed's particles, the card, tool and motion."""
     cfg_d = asdict(cfg)
     cfg_d.pop("checkpoint_every_s")
+    if cfg_d["skin_factor"] is None:   # the default: checkpoints from before the option resume
+        cfg_d.pop("skin_factor")
     return {"bed": bed.digest(),
             "card": json.dumps(card.data, sort_keys=True), "tool": json.dumps(spec.data, sort_keys=True),
             "config": json.dumps(cfg_d, sort_keys=True)}
@@ -276,6 +290,12 @@ def _new_anchor_sim(bed: Bed, card: Card, spec: ToolSpec, cfg: AnchorConfig, mot
     sim.local_damping = cfg.local_damping
     t = sim.add_tool("anchor", motion)
     spec.install(sim, t, ids["tool"])
+    if cfg.skin_factor is not None:
+        skin = cfg.skin_factor * float(sim.rad.max())
+        if bonds and card.bond_gap_tolerance > skin:   # the bonded pairs must stay listed
+            raise ValueError(f"anchor skin_factor {cfg.skin_factor} gives a skin of {skin:.3g} m, "
+                             f"below the card's bond_gap_tolerance_m {card.bond_gap_tolerance:.3g} m")
+        sim.set_skin(skin)
     sim.prepare()
     policy = cfg.sleep_policy()
     if policy is not None:
@@ -412,7 +432,8 @@ def run_anchor(out_dir: str, bed: Bed | str, card: Card | None = None, tool: Too
         "particles_lost": int(n0 - sim.n_particles),
         "bonds_installed": sim.anchor_bonds_installed, "bonds_intact_end": int(sim.bonds_intact),
         "bed_contact_histories": int(getattr(sim, "bed_histories", 0)),  # absent: older checkpoints
-        "dt_s": float(sim.dt), "dt_limit_s": float(sim.dt_limit), "record_every": sim.record_every,
+        "dt_s": float(sim.dt), "dt_limit_s": float(sim.dt_limit), "skin_m": float(sim.skin),
+        "record_every": sim.record_every,
         "sample_hz": 1.0 / (sim.record_every * sim.dt), "steps": int(sim.step),
         "steps_this_session": int(sim.step - step0), "resumed_from_step": int(step0),
         "setup_s": setup_s, "run_wall_s": run_s,

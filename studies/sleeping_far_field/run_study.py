@@ -7,6 +7,7 @@ there. The seed's paper-scale run is compared with ``studies/anchor_paper/run`` 
 
     python studies/sleeping_far_field/run_study.py run quick_xl --margins 0.03 0.015 --seeds 0 1 2
     python studies/sleeping_far_field/run_study.py paper --bed BED.npz --margin 0.05 --threads 2
+        [--skin-factor 0.2]
     python studies/sleeping_far_field/run_study.py summary       # results.json, tables.md
 
 A bed is taken from ``--beds DIR`` (``DIR/VARIANT/sSEED/bed.npz``, the reduced-domain study's
@@ -57,11 +58,13 @@ def variant_of(name: str) -> str:
     return "_".join(parts[:cut])
 
 
-def _anchor(test: str, bed: str, out: str, margin: float, speed: float, threads: int) -> float:
+def _anchor(test: str, bed: str, out: str, margin: float, speed: float, threads: int,
+            skin_factor: float | None = None) -> float:
     """One ``dem anchor`` run with the sleeping far field; its wall time (s)."""
     t0 = time.time()
+    skin = [] if skin_factor is None else ["--skin-factor", str(skin_factor)]
     subprocess.run([sys.executable, "-m", "dem.cli", "anchor", "--test", test, "--bed", bed,
-                    "--sleep-margin", str(margin), "--sleep-speed", str(speed), "--threads",
+                    "--sleep-margin", str(margin), "--sleep-speed", str(speed), *skin, "--threads",
                     str(threads), "--no-progress", "--out", out], check=True, cwd=REPO,
                    stdout=subprocess.DEVNULL)
     return time.time() - t0
@@ -95,10 +98,13 @@ def run_variant(variant: str, margin: float, speed: float, seed: int, threads: i
             os.unlink(path)
 
 
-def run_paper(bed: str, margin: float, speed: float, threads: int) -> None:
-    out = os.path.join(RUNS, run_name("paper", margin, speed), "s0")
+def run_paper(bed: str, margin: float, speed: float, threads: int,
+              skin_factor: float | None = None) -> None:
+    """The paper-scale run in ``runs/paper_mMM[_vV][_skinF]/s0`` (resumes an interrupted one)."""
+    name = run_name("paper", margin, speed) + ("" if skin_factor is None else f"_skin{skin_factor:g}")
+    out = os.path.join(RUNS, name, "s0")
     os.makedirs(out, exist_ok=True)
-    _note_wall(out, _anchor("paper", bed, out, margin, speed, threads), threads)
+    _note_wall(out, _anchor("paper", bed, out, margin, speed, threads, skin_factor), threads)
 
 
 def _features(run_dir: str, variant: str) -> dict:
@@ -150,8 +156,9 @@ def summary() -> dict:
             ref_dirs = [os.path.join(rd.RUNS, variant, d, "anchor") for d in seeds]
         refs = [_features(d, variant) for d in ref_dirs if os.path.exists(os.path.join(d, "summary.json"))]
         walls = [json.load(open(os.path.join(RUNS, name, d, "wall.json"))) for d in seeds]
+        # the pooled sd is the quick depth's: at the paper scale no seed scatter is measured
         out["runs"][name] = {
-            "seeds": seeds, "compare": _compare(runs, refs, scatter),
+            "seeds": seeds, "compare": _compare(runs, refs, {} if variant == "paper" else scatter),
             "awake_share_mean": [r["awake_share_mean"] for r in runs],
             "run_wall_s": [r["run_wall_s"] for r in runs], "whole_bed_run_wall_s": [r["run_wall_s"] for r in refs],
             "threads": [w["threads"] for w in walls], "finished_utc": [w["finished_utc"] for w in walls]}
@@ -196,6 +203,7 @@ def main(argv=None) -> None:
     p.add_argument("--margin", type=float, default=0.05)
     p.add_argument("--speed", type=float, default=DEFAULT_SPEED, help="sleep speed (m/s)")
     p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--skin-factor", type=float, default=None, help="Verlet skin / largest radius (default 0.4)")
     sub.add_parser("summary", help="results.json and tables.md from the runs")
     args = ap.parse_args(argv)
     if getattr(args, "threads", 1) < 1:
@@ -210,7 +218,7 @@ def main(argv=None) -> None:
                 for s in args.seeds:
                     run_variant(v, m, args.speed, s, args.threads, args.beds)
     elif args.cmd == "paper":
-        run_paper(args.bed, args.margin, args.speed, args.threads)
+        run_paper(args.bed, args.margin, args.speed, args.threads, args.skin_factor)
     else:
         print(json.dumps(summary(), indent=2))
 

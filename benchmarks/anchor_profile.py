@@ -186,10 +186,12 @@ def main(argv=None) -> None:
     ap.add_argument("--steps", type=int, default=4000, help="steps per timed window")
     ap.add_argument("--reps", type=int, default=200, help="calls per kernel timing")
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--rounds", type=int, default=1,
+                    help="profile every window this many times, in turn (keys get _roundR)")
     ap.add_argument("--bench-settle-steps", type=int, nargs="+", default=[30000, 200000],
                     help="settling steps of the bench bed (dem bench bed: 30000)")
     a = ap.parse_args(argv)
-    for name in ("steps", "reps", "threads"):
+    for name in ("steps", "reps", "threads", "rounds"):
         if getattr(a, name) < 1:
             raise SystemExit(f"--{name} must be >= 1, got {getattr(a, name)}")
     import dem  # noqa: F401  (first: it picks the threading layer before Numba starts one)
@@ -202,11 +204,13 @@ def main(argv=None) -> None:
     load = os.getloadavg()[0]
     import numba
     windows = {}
-    for k, p in paths.items():
-        sleeping = getattr(load_checkpoint(p), "sleep_policy", None) is not None
-        windows[k] = profile_window(p, a.steps, a.reps, a.threads, wake=sleeping)
-        if sleeping:   # an anchor checkpoint of a run with a sleeping far field: also as it is
-            windows[k + "_sleeping"] = profile_window(p, a.steps, a.reps, a.threads)
+    sleeping = {k: getattr(load_checkpoint(p), "sleep_policy", None) is not None for k, p in paths.items()}
+    for r in range(a.rounds):   # the windows in turn, round after round (the machine drifts)
+        tag = "" if a.rounds == 1 else f"_round{r}"
+        for k, p in paths.items():
+            windows[k + tag] = profile_window(p, a.steps, a.reps, a.threads, wake=sleeping[k])
+            if sleeping[k]:   # a checkpoint of a run with a sleeping far field: also as it is
+                windows[k + "_sleeping" + tag] = profile_window(p, a.steps, a.reps, a.threads)
     result = {"date_utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime()), "load_1min": load,
               "windows": windows}
     result["load_1min_end"] = os.getloadavg()[0]

@@ -17,9 +17,7 @@ def enable_sleeping(sim, policy) -> None:
     if not sim._ready:
         sim.prepare()
     if not sim._forces_valid:
-        counters = np.zeros(1, dtype=np.int64)
-        sim._prime_forces(sim._step_params(), counters)
-        sim.bonds_broken += int(counters[0])
+        _evaluate_forces(sim)
     sim.sleep_policy = policy
     if getattr(sim, "asleep", None) is None:
         sim.asleep = np.zeros(sim.n_particles, dtype=bool)
@@ -29,15 +27,21 @@ def enable_sleeping(sim, policy) -> None:
         sim._rebuild()     # the sleepers' pairs leave the list now
 
 
+def _evaluate_forces(sim) -> None:
+    """Every particle's forces at the current state (dt = 0, ``sim._prime_forces``), counting
+    the bonds the evaluation breaks."""
+    counters = np.zeros(1, dtype=np.int64)
+    sim._prime_forces(sim._step_params(), counters)
+    sim.bonds_broken += int(counters[0])
+
+
 def refresh_forces(sim, which: np.ndarray) -> None:
     """Evaluate the forces of the particles ``which`` (bool mask) afresh at the current state
     (dt = 0, as ``sim._prime_forces``); every other particle keeps the forces of the last step.
     Bonds broken by the evaluation are counted."""
     keep_f = sim.force.copy()
     keep_t = sim.torque.copy()
-    counters = np.zeros(1, dtype=np.int64)
-    sim._prime_forces(sim._step_params(), counters)
-    sim.bonds_broken += int(counters[0])
+    _evaluate_forces(sim)
     sim.force[~which] = keep_f[~which]
     sim.torque[~which] = keep_t[~which]
 
